@@ -1,0 +1,359 @@
+//! The paper's scoring: the per-step tracked flag, fatal failure after a run of untracked steps,
+//! success at the horizon, and SR / ATF aggregated over episodes and groups.
+
+use crate::actors::TargetType;
+use crate::error::{invalid, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
+#[serde(rename_all = "lowercase")]
+pub enum DistanceCategory {
+    Close,
+    Suitable,
+    Far,
+}
+
+impl DistanceCategory {
+    pub const ALL: [DistanceCategory; 3] = [Self::Close, Self::Suitable, Self::Far];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Close => "close",
+            Self::Suitable => "suitable",
+            Self::Far => "far",
+        }
+    }
+
+    /// The instruction's word for the category ("far" is spoken as "long").
+    pub fn instruction_word(self) -> &'static str {
+        match self {
+            Self::Close => "close",
+            Self::Suitable => "suitable",
+            Self::Far => "long",
+        }
+    }
+
+    /// The paper's upper bound of the category (3-D distance to the target centre, metres).
+    pub fn max_distance(self, target: TargetType) -> f32 {
+        match (target, self) {
+            (TargetType::Vehicle, Self::Close) => 25.0,
+            (TargetType::Vehicle, Self::Suitable) => 35.0,
+            (TargetType::Vehicle, Self::Far) => 40.0,
+            (TargetType::Pedestrian, Self::Close) => 10.0,
+            (TargetType::Pedestrian, Self::Suitable) => 15.0,
+            (TargetType::Pedestrian, Self::Far) => 20.0,
+        }
+    }
+}
+
+/// Scoring parameters: tolerance (consecutive untracked steps that make a fatal failure),
+/// success horizon (steps), and the lower distance bound (the paper gives only maxima).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScoringConfig {
+    pub tolerance: u32,
+    pub horizon: u32,
+    pub d_min: f32,
+}
+
+impl Default for ScoringConfig {
+    fn default() -> Self {
+        Self { tolerance: 15, horizon: 500, d_min: 0.0 }
+    }
+}
+
+impl ScoringConfig {
+    pub fn validate(&self) -> Result<()> {
+        if self.tolerance == 0 {
+            return Err(invalid("tolerance", self.tolerance, "an integer >= 1"));
+        }
+        if self.horizon == 0 {
+            return Err(invalid("horizon", self.horizon, "an integer >= 1"));
+        }
+        if !(self.d_min.is_finite() && self.d_min >= 0.0) {
+            return Err(invalid("d_min", self.d_min, "a finite distance >= 0 m"));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Termination {
+    Running,
+    /// Reached the horizon with no fatal failure.
+    Success,
+    /// Fatal failure: `tolerance` consecutive untracked steps.
+    Lost,
+    /// The UAV hit a building, an obstacle, an actor or the ground.
+    Collision,
+}
+
+impl Termination {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Running => "running",
+            Self::Success => "success",
+            Self::Lost => "lost",
+            Self::Collision => "collision",
+        }
+    }
+}
+
+/// What the scorer saw at one step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StepScore {
+    pub valid_control: bool,
+    pub in_fov: bool,
+    pub visible_fraction: f32,
+    pub distance: f32,
+    pub in_range: bool,
+    pub tracked: bool,
+    pub consecutive_misses: u32,
+}
+
+/// Scores one episode step by step.
+#[derive(Clone, Debug)]
+pub struct EpisodeScorer {
+    pub config: ScoringConfig,
+    pub d_max: f32,
+    pub steps: u32,
+    pub tracked_steps: u32,
+    pub consecutive_misses: u32,
+    pub invalid_controls: u32,
+    pub termination: Termination,
+}
+
+impl EpisodeScorer {
+    pub fn new(config: ScoringConfig, d_max: f32) -> Self {
+        Self {
+            config,
+            d_max,
+            steps: 0,
+            tracked_steps: 0,
+            consecutive_misses: 0,
+            invalid_controls: 0,
+            termination: Termination::Running,
+        }
+    }
+
+    pub fn done(&self) -> bool {
+        self.termination != Termination::Running
+    }
+
+    /// Records one step; a collision ends the episode at once.
+    pub fn record(&mut self, valid_control: bool, in_fov: bool, visible_fraction: f32, distance: f32, collided: bool) -> StepScore {
+        debug_assert!(!self.done());
+        self.steps += 1;
+        let in_range = distance.is_finite() && distance >= self.config.d_min && distance <= self.d_max;
+        let tracked = !collided && valid_control && in_fov && visible_fraction > 0.0 && in_range;
+        if !valid_control {
+            self.invalid_controls += 1;
+        }
+        if tracked {
+            self.tracked_steps += 1;
+            self.consecutive_misses = 0;
+        } else {
+            self.consecutive_misses += 1;
+        }
+        if collided {
+            self.termination = Termination::Collision;
+        } else if self.consecutive_misses >= self.config.tolerance {
+            self.termination = Termination::Lost;
+        } else if self.steps >= self.config.horizon {
+            self.termination = Termination::Success;
+        }
+        StepScore {
+            valid_control,
+            in_fov,
+            visible_fraction,
+            distance,
+            in_range,
+            tracked,
+            consecutive_misses: self.consecutive_misses,
+        }
+    }
+}
+
+/// One finished episode, as reported and aggregated.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeResult {
+    pub town: String,
+    pub seed: u64,
+    pub target_type: TargetType,
+    pub distance: DistanceCategory,
+    pub instruction: String,
+    pub steps: u32,
+    pub tracked_steps: u32,
+    pub success: bool,
+    pub termination: Termination,
+    pub collision: bool,
+    pub invalid_controls: u32,
+}
+
+/// SR and ATF of a set of episodes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Aggregate {
+    pub episodes: u32,
+    pub successes: u32,
+    pub collisions: u32,
+    pub sr: f64,
+    pub atf: f64,
+}
+
+pub fn aggregate<'a>(results: impl IntoIterator<Item = &'a EpisodeResult>) -> Aggregate {
+    let mut a = Aggregate::default();
+    let mut tracked = 0u64;
+    for r in results {
+        a.episodes += 1;
+        a.successes += u32::from(r.success);
+        a.collisions += u32::from(r.collision);
+        tracked += u64::from(r.tracked_steps);
+    }
+    if a.episodes > 0 {
+        a.sr = f64::from(a.successes) / f64::from(a.episodes);
+        a.atf = tracked as f64 / f64::from(a.episodes);
+    }
+    a
+}
+
+/// Aggregates grouped by a key (town, target type, distance category, or any combination).
+pub fn aggregate_by<K: Ord>(results: &[EpisodeResult], key: impl Fn(&EpisodeResult) -> K) -> BTreeMap<K, Aggregate> {
+    let mut groups: BTreeMap<K, Vec<&EpisodeResult>> = BTreeMap::new();
+    for r in results {
+        groups.entry(key(r)).or_default().push(r);
+    }
+    groups.into_iter().map(|(k, v)| (k, aggregate(v))).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(trace: &[bool], config: ScoringConfig) -> EpisodeScorer {
+        let mut s = EpisodeScorer::new(config, 25.0);
+        for &tracked in trace {
+            if s.done() {
+                break;
+            }
+            s.record(true, true, if tracked { 1.0 } else { 0.0 }, 10.0, false);
+        }
+        s
+    }
+
+    fn cfg(horizon: u32) -> ScoringConfig {
+        ScoringConfig { horizon, ..Default::default() }
+    }
+
+    #[test]
+    fn fifteen_misses_are_fatal_fourteen_are_not() {
+        let mut trace = vec![true; 10];
+        trace.extend(vec![false; 14]);
+        trace.extend(vec![true; 26]);
+        let s = run(&trace, cfg(50));
+        assert_eq!(s.termination, Termination::Success);
+        assert_eq!(s.tracked_steps, 36);
+
+        let mut trace = vec![true; 10];
+        trace.extend(vec![false; 15]);
+        trace.extend(vec![true; 25]);
+        let s = run(&trace, cfg(50));
+        assert_eq!(s.termination, Termination::Lost);
+        assert_eq!(s.steps, 25);
+        assert_eq!(s.tracked_steps, 10);
+    }
+
+    #[test]
+    fn recovery_after_a_short_loss() {
+        let trace: Vec<bool> = (0..40).map(|i| !(5..12).contains(&i)).collect();
+        let s = run(&trace, cfg(40));
+        assert_eq!(s.termination, Termination::Success);
+        assert_eq!(s.tracked_steps, 33);
+        assert_eq!(s.consecutive_misses, 0);
+    }
+
+    #[test]
+    fn success_exactly_at_the_horizon() {
+        let s = run(&[true; 499], cfg(500));
+        assert_eq!(s.termination, Termination::Running);
+        let s = run(&[true; 500], cfg(500));
+        assert_eq!(s.termination, Termination::Success);
+        assert_eq!(s.steps, 500);
+    }
+
+    #[test]
+    fn a_miss_run_ending_on_the_last_step_is_still_fatal() {
+        let mut trace = vec![true; 35];
+        trace.extend(vec![false; 15]);
+        let s = run(&trace, cfg(50));
+        assert_eq!(s.termination, Termination::Lost);
+    }
+
+    #[test]
+    fn collision_ends_as_failure() {
+        let mut s = EpisodeScorer::new(cfg(100), 25.0);
+        s.record(true, true, 1.0, 10.0, false);
+        let step = s.record(true, true, 1.0, 10.0, true);
+        assert!(!step.tracked);
+        assert_eq!(s.termination, Termination::Collision);
+        assert_eq!(s.tracked_steps, 1);
+    }
+
+    #[test]
+    fn each_condition_is_needed() {
+        let mut s = EpisodeScorer::new(ScoringConfig { d_min: 2.0, ..cfg(100) }, 25.0);
+        assert!(s.record(true, true, 0.2, 10.0, false).tracked);
+        assert!(!s.record(false, true, 1.0, 10.0, false).tracked); // invalid control
+        assert!(!s.record(true, false, 1.0, 10.0, false).tracked); // out of view
+        assert!(!s.record(true, true, 0.0, 10.0, false).tracked); // fully occluded
+        assert!(!s.record(true, true, 1.0, 25.01, false).tracked); // too far
+        assert!(s.record(true, true, 1.0, 25.0, false).tracked); // boundary is inside
+        assert!(!s.record(true, true, 1.0, 1.9, false).tracked); // closer than d_min
+        assert!(!s.record(true, true, 1.0, f32::NAN, false).tracked);
+        assert_eq!(s.invalid_controls, 1);
+    }
+
+    #[test]
+    fn distance_categories_match_the_paper() {
+        use DistanceCategory::*;
+        use TargetType::*;
+        let v: Vec<f32> = DistanceCategory::ALL.iter().map(|c| c.max_distance(Vehicle)).collect();
+        let p: Vec<f32> = DistanceCategory::ALL.iter().map(|c| c.max_distance(Pedestrian)).collect();
+        assert_eq!(v, vec![25.0, 35.0, 40.0]);
+        assert_eq!(p, vec![10.0, 15.0, 20.0]);
+        assert_eq!(Far.instruction_word(), "long");
+        assert_eq!(Close.as_str(), "close");
+    }
+
+    #[test]
+    fn aggregates_known_sr_and_atf() {
+        let mk = |town: &str, tracked: u32, success: bool| EpisodeResult {
+            town: town.into(),
+            seed: 0,
+            target_type: TargetType::Vehicle,
+            distance: DistanceCategory::Close,
+            instruction: String::new(),
+            steps: 500,
+            tracked_steps: tracked,
+            success,
+            termination: if success { Termination::Success } else { Termination::Lost },
+            collision: false,
+            invalid_controls: 0,
+        };
+        let rs = vec![mk("A", 500, true), mk("A", 100, false), mk("B", 300, true), mk("B", 0, false)];
+        let all = aggregate(&rs);
+        assert_eq!(all.episodes, 4);
+        assert!((all.sr - 0.5).abs() < 1e-12);
+        assert!((all.atf - 225.0).abs() < 1e-12);
+        let by = aggregate_by(&rs, |r| r.town.clone());
+        assert!((by["A"].atf - 300.0).abs() < 1e-12);
+        assert!((by["B"].sr - 0.5).abs() < 1e-12);
+        assert!(config_errors());
+    }
+
+    fn config_errors() -> bool {
+        ScoringConfig { tolerance: 0, ..Default::default() }.validate().is_err()
+            && ScoringConfig { d_min: f32::NAN, ..Default::default() }.validate().is_err()
+            && ScoringConfig::default().validate().is_ok()
+    }
+}
