@@ -384,7 +384,8 @@ impl Actors {
                 to,
                 s: rng.range(0.0, seg),
                 speed: base,
-                lateral: rng.range(-0.5, 0.5) * (town.style.sidewalk * 0.5 - 0.3).max(0.0),
+                // Walk the sidewalk's inner part, clear of the trees and poles at the curb.
+                lateral: rng.range(-1.0, 1.0) * (town.style.sidewalk * 0.5 - 0.75).max(0.0),
                 pause: 0.0,
                 crossing: false,
             };
@@ -398,6 +399,8 @@ impl Actors {
         for a in actors.list.iter_mut() {
             if let Motion::Vehicle(v) = &mut a.motion {
                 v.speed = cruise_speed(town, v, &a.attrs);
+                let (s, c) = a.pose.yaw.sin_cos();
+                a.velocity = Vec3::new(c * v.speed, s * v.speed, 0.0);
             }
         }
         actors.sync_bodies();

@@ -3,12 +3,17 @@
 
 pub mod actors;
 pub mod colors;
+pub mod episode;
 pub mod error;
+pub mod expert;
 pub mod geometry;
 pub mod rng;
+pub mod runner;
 pub mod scene;
 pub mod scoring;
 pub mod town;
+pub mod uav;
 pub mod visibility;
+pub mod world;
 
 pub use error::{CoreError, Result};

@@ -76,10 +76,7 @@ impl StaticScene {
             );
         }
         for o in obstacles {
-            let trunk_h = match o.kind {
-                ObstacleKind::Pole => o.height,
-                ObstacleKind::Tree => o.height - o.canopy,
-            };
+            let trunk_h = o.trunk_height();
             let kind = match o.kind {
                 ObstacleKind::Pole => StaticKind::Pole,
                 ObstacleKind::Tree => StaticKind::Tree,
@@ -92,7 +89,7 @@ impl StaticScene {
             );
             if o.kind == ObstacleKind::Tree {
                 add(
-                    ColliderBuilder::ball(o.canopy).translation(Vec3::new(o.position[0], o.position[1], o.height - o.canopy)),
+                    ColliderBuilder::ball(o.canopy).translation(Vec3::new(o.position[0], o.position[1], o.canopy_center())),
                     kind,
                     &mut handles,
                 );
@@ -132,12 +129,22 @@ impl StaticScene {
     }
 
     /// Sweeps a ball of `radius` from `pos` by `motion`; the first hit as a fraction of `motion`.
+    /// A ball that starts in contact always hits at 0.
     pub fn cast_ball(&self, pos: Vec3, radius: f32, motion: Vec3) -> Option<StaticHit> {
+        self.sweep(pos, radius, motion, true)
+    }
+
+    /// Like [`Self::cast_ball`], but a ball starting in contact may move away from the surface.
+    pub fn cast_ball_separating(&self, pos: Vec3, radius: f32, motion: Vec3) -> Option<StaticHit> {
+        self.sweep(pos, radius, motion, false)
+    }
+
+    fn sweep(&self, pos: Vec3, radius: f32, motion: Vec3, stop_at_penetration: bool) -> Option<StaticHit> {
         let ball = Ball::new(radius);
         let opts = ShapeCastOptions {
             max_time_of_impact: 1.0,
             target_distance: 0.0,
-            stop_at_penetration: true,
+            stop_at_penetration,
             compute_impact_geometry_on_penetration: true,
         };
         self.pipeline()

@@ -123,7 +123,7 @@ pub fn town_style(name: &str) -> Result<TownStyle> {
         // Long straight highways with sparse development.
         "Town06" => s((4, 3), (140.0, 190.0), (90.0, 120.0), (Arterial, Arterial, Highway), 2.5, (5.0, 15.0, 1.3), 0.4, Some(30.0), 30),
         // Rural village: narrow irregular roads, barns, many trees.
-        "Town07" => s((5, 5), (40.0, 110.0), (40.0, 110.0), (Rural, Rural, Rural), 1.5, (3.0, 9.0, 1.0), 0.3, Some(12.0), 120),
+        "Town07" => s((5, 5), (40.0, 110.0), (40.0, 110.0), (Rural, Rural, Rural), 2.0, (3.0, 9.0, 1.0), 0.3, Some(12.0), 120),
         // Dense modern downtown, wide sidewalks, tall buildings.
         "Town10HD" => s((4, 4), (60.0, 80.0), (60.0, 80.0), (Arterial, Arterial, Arterial), 4.0, (15.0, 70.0, 2.0), 0.95, Some(18.0), 0),
         _ => {
@@ -183,6 +183,28 @@ pub struct Obstacle {
     pub radius: f32,
     /// Tree canopy radius (0 for poles).
     pub canopy: f32,
+}
+
+impl Obstacle {
+    /// Height of the trunk (the pole itself for poles); a canopy ball sits on top of it.
+    pub fn trunk_height(&self) -> f32 {
+        match self.kind {
+            ObstacleKind::Pole => self.height,
+            ObstacleKind::Tree => self.height - 1.8 * self.canopy,
+        }
+    }
+
+    /// Centre height of the canopy ball.
+    pub fn canopy_center(&self) -> f32 {
+        self.trunk_height() + 0.8 * self.canopy
+    }
+}
+
+/// A street tree: trunk clear of people's heads, canopy above.
+fn tree(rng: &mut Rng, position: [f32; 2], canopy: (f32, f32), radius: f32) -> Obstacle {
+    let canopy = rng.range(canopy.0, canopy.1);
+    let trunk = rng.range(2.6, 4.0);
+    Obstacle { kind: ObstacleKind::Tree, position, height: trunk + 1.8 * canopy, radius, canopy }
 }
 
 /// A zebra crossing: a rectangle across a road arm next to an intersection.
@@ -594,7 +616,7 @@ fn build_obstacles(
             continue;
         }
         // Poles just inside the curb, alternating sides.
-        let curb = road.half_width + 0.4;
+        let curb = road.half_width + 0.3;
         let n_poles = (usable / style.pole_spacing).floor() as usize + 1;
         for k in 0..n_poles {
             let s = clear_a + usable * (k as f32 + 0.5) / n_poles as f32;
@@ -608,18 +630,12 @@ fn build_obstacles(
             });
         }
         if let Some(spacing) = style.tree_spacing.filter(|_| road.class.walkable()) {
-            let offset = road.half_width + road.sidewalk.min(1.2);
+            let offset = road.half_width + 0.45;
             for side in [1.0f32, -1.0] {
                 let mut s = clear_a + rng.range(2.0, spacing);
                 while s < len - clear_b {
-                    let canopy = rng.range(1.3, 2.2);
-                    out.push(Obstacle {
-                        kind: ObstacleKind::Tree,
-                        position: [a[0] + dir[0] * s + normal[0] * offset * side, a[1] + dir[1] * s + normal[1] * offset * side],
-                        height: rng.range(4.5, 7.5),
-                        radius: 0.18,
-                        canopy,
-                    });
+                    let position = [a[0] + dir[0] * s + normal[0] * offset * side, a[1] + dir[1] * s + normal[1] * offset * side];
+                    out.push(tree(rng, position, (1.3, 2.2), 0.18));
                     s += spacing * rng.range(0.8, 1.3);
                 }
             }
@@ -637,13 +653,7 @@ fn build_obstacles(
             (p[0] - bd.center[0]).abs() > bd.half[0] + 4.0 || (p[1] - bd.center[1]).abs() > bd.half[1] + 4.0
         });
         if clear {
-            out.push(Obstacle {
-                kind: ObstacleKind::Tree,
-                position: p,
-                height: rng.range(5.0, 10.0),
-                radius: 0.25,
-                canopy: rng.range(1.8, 3.2),
-            });
+            out.push(tree(rng, p, (1.8, 3.2), 0.25));
             placed += 1;
         }
     }

@@ -1,0 +1,413 @@
+//! Episode specs (town, seed, target, distance category, instruction, initial pose, weather) and
+//! the sampler that draws them.
+//!
+//! # Reading of the initial-pose table
+//! The paper's table "Spatial Configurations for Automated Data Collection" gives X / Y / Z
+//! ranges that cannot be metres from the target's centre (a vehicle "Near" start 1.75 m behind
+//! its centre is inside the car). We read them as **offsets in the target's heading frame,
+//! in units of [`POSE_TABLE_SCALE`] metres**, about the target's centre: X behind (negative),
+//! Y to the left, Z above the centre. The yaw perturbation places the UAV rear, right-rear or
+//! left-rear: the (X, Y) offset is turned about the target by the sampled angle. The UAV's yaw
+//! then faces the target. With a scale of 3.9 the farthest corner of every row lies inside its
+//! distance category (vehicle: 16.7 / 20.0 / 37.2 m against 25 / 35 / 40 m; pedestrian:
+//! 6.8 / 10.5 / 19.7 m against 10 / 15 / 20 m), which `tests` check over the whole table.
+
+use crate::actors::{Actors, TargetType};
+use crate::error::{invalid, CoreError, Result};
+use crate::geometry::{CameraModel, Pose4, Vec3};
+use crate::rng::Rng;
+use crate::scoring::{DistanceCategory, ScoringConfig};
+use crate::town::Town;
+use crate::uav::UavLimits;
+use crate::visibility::target_visibility;
+use serde::{Deserialize, Serialize};
+
+pub const SPEC_VERSION: u32 = 1;
+pub const POSE_TABLE_SCALE: f32 = 3.9;
+
+/// Domain randomisation, as `carla.WeatherParameters` (the paper's ranges).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Weather {
+    pub cloudiness: f32,
+    pub precipitation: f32,
+    pub precipitation_deposits: f32,
+    pub wind_intensity: f32,
+    pub fog_density: f32,
+    pub fog_distance: f32,
+    pub wetness: f32,
+    pub sun_azimuth_angle: f32,
+    pub sun_altitude_angle: f32,
+}
+
+/// (name, lo, hi) of each weather parameter.
+pub const WEATHER_RANGES: [(&str, f32, f32); 9] = [
+    ("cloudiness", 0.0, 35.0),
+    ("precipitation", 0.0, 40.0),
+    ("precipitation_deposits", 0.0, 30.0),
+    ("wind_intensity", 0.0, 10.0),
+    ("fog_density", 0.0, 30.0),
+    ("fog_distance", 100.0, 200.0),
+    ("wetness", 0.0, 10.0),
+    ("sun_azimuth_angle", 0.0, 360.0),
+    ("sun_altitude_angle", -5.0, 90.0),
+];
+
+impl Weather {
+    pub fn values(&self) -> [f32; 9] {
+        [
+            self.cloudiness,
+            self.precipitation,
+            self.precipitation_deposits,
+            self.wind_intensity,
+            self.fog_density,
+            self.fog_distance,
+            self.wetness,
+            self.sun_azimuth_angle,
+            self.sun_altitude_angle,
+        ]
+    }
+
+    pub fn sample(rng: &mut Rng) -> Self {
+        let v: Vec<f32> = WEATHER_RANGES.iter().map(|(_, lo, hi)| rng.range(*lo, *hi)).collect();
+        Self {
+            cloudiness: v[0],
+            precipitation: v[1],
+            precipitation_deposits: v[2],
+            wind_intensity: v[3],
+            fog_density: v[4],
+            fog_distance: v[5],
+            wetness: v[6],
+            sun_azimuth_angle: v[7],
+            sun_altitude_angle: v[8],
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        for ((name, lo, hi), v) in WEATHER_RANGES.iter().zip(self.values()) {
+            if !(v.is_finite() && v >= *lo && v <= *hi) {
+                return Err(invalid(&format!("weather.{name}"), v, &format!("a value in [{lo}, {hi}]")));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Default for Weather {
+    fn default() -> Self {
+        Self {
+            cloudiness: 10.0,
+            precipitation: 0.0,
+            precipitation_deposits: 0.0,
+            wind_intensity: 0.0,
+            fog_density: 0.0,
+            fog_distance: 150.0,
+            wetness: 0.0,
+            sun_azimuth_angle: 135.0,
+            sun_altitude_angle: 45.0,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StartSide {
+    Rear,
+    RightRear,
+    LeftRear,
+}
+
+/// The sampled start offset, in table units (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InitialOffset {
+    pub x: f32,
+    pub y: f32,
+    pub z: f32,
+    pub side: StartSide,
+    pub yaw_deg: f32,
+    pub scale: f32,
+}
+
+/// One row of the paper's table: (x, y, z) ranges and the three yaw ranges (rear, right-rear, left-rear).
+pub struct PoseRow {
+    pub x: (f32, f32),
+    pub y: (f32, f32),
+    pub z: (f32, f32),
+    pub yaw: [(f32, f32); 3],
+}
+
+/// The paper's table; its rows Near / Close / Far are our close / suitable / far.
+pub fn pose_row(target: TargetType, distance: DistanceCategory) -> PoseRow {
+    let vy = [(-10.0, 10.0), (-60.0, -10.0), (10.0, 60.0)];
+    let py = [(-8.0, 8.0), (-50.0, -8.0), (8.0, 50.0)];
+    use DistanceCategory::*;
+    match (target, distance) {
+        (TargetType::Vehicle, Close) => PoseRow { x: (-2.5, -1.75), y: (-3.0, 3.0), z: (0.2, 1.5), yaw: vy },
+        (TargetType::Vehicle, Suitable) => PoseRow { x: (-4.0, -1.0), y: (-2.0, 2.0), z: (0.3, 2.5), yaw: vy },
+        (TargetType::Vehicle, Far) => PoseRow { x: (-8.0, -2.0), y: (-1.5, 1.5), z: (0.6, 5.0), yaw: vy },
+        (TargetType::Pedestrian, Close) => PoseRow { x: (-1.5, -0.5), y: (-0.5, 0.5), z: (0.1, 0.7), yaw: py },
+        (TargetType::Pedestrian, Suitable) => PoseRow { x: (-2.0, -0.8), y: (-1.0, 1.0), z: (0.2, 1.5), yaw: py },
+        (TargetType::Pedestrian, Far) => PoseRow { x: (-4.0, -1.6), y: (-0.8, 0.8), z: (0.4, 3.0), yaw: py },
+    }
+}
+
+impl InitialOffset {
+    pub fn sample(target: TargetType, distance: DistanceCategory, rng: &mut Rng) -> Self {
+        let row = pose_row(target, distance);
+        let side_idx = rng.below(3);
+        let side = [StartSide::Rear, StartSide::RightRear, StartSide::LeftRear][side_idx];
+        let (ylo, yhi) = row.yaw[side_idx];
+        Self {
+            x: rng.range(row.x.0, row.x.1),
+            y: rng.range(row.y.0, row.y.1),
+            z: rng.range(row.z.0, row.z.1),
+            side,
+            yaw_deg: rng.range(ylo, yhi),
+            scale: POSE_TABLE_SCALE,
+        }
+    }
+
+    /// The offset from the target centre in metres, in a frame whose x is the target heading.
+    pub fn metres_in_target_frame(&self) -> Vec3 {
+        let (s, c) = self.yaw_deg.to_radians().sin_cos();
+        let (x, y) = (self.x * self.scale, self.y * self.scale);
+        Vec3::new(c * x - s * y, s * x + c * y, self.z * self.scale)
+    }
+
+    /// The anchor pose for a target at `centre` heading `heading`: the offset point, facing the target.
+    pub fn anchor(&self, centre: Vec3, heading: f32) -> Pose4 {
+        let o = self.metres_in_target_frame();
+        let frame = Pose4::new(centre.x, centre.y, centre.z, heading);
+        let p = frame.body_to_world(o);
+        let yaw = (centre.y - p.y).atan2(centre.x - p.x);
+        Pose4::new(p.x, p.y, p.z, yaw)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [("x", self.x), ("y", self.y), ("z", self.z), ("yaw_deg", self.yaw_deg)] {
+            if !v.is_finite() {
+                return Err(invalid(&format!("offset.{name}"), v, "a finite number"));
+            }
+        }
+        if !(self.scale.is_finite() && self.scale > 0.0) {
+            return Err(invalid("offset.scale", self.scale, "a finite number > 0"));
+        }
+        Ok(())
+    }
+}
+
+/// Everything that defines an episode; serialisable to and from JSON.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSpec {
+    pub version: u32,
+    pub town: String,
+    pub seed: u64,
+    pub target_type: TargetType,
+    pub distance: DistanceCategory,
+    /// Index of the target among the episode's actors (vehicles first, then pedestrians).
+    pub target: usize,
+    pub phrase: String,
+    pub instruction: String,
+    pub offset: InitialOffset,
+    pub weather: Weather,
+    pub scoring: ScoringConfig,
+    /// Probability that a distractor sharing the target's phrase keeps it.
+    pub lookalike_keep: f32,
+}
+
+/// The base instruction template of the paper.
+pub fn base_instruction(phrase: &str, distance: DistanceCategory) -> String {
+    format!("Track the {phrase} at a {} distance.", distance.instruction_word())
+}
+
+/// Options of the sampler.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SamplerOptions {
+    /// Probability of a plain "vehicle" / "pedestrian" instruction.
+    pub generic_phrase: f32,
+    pub lookalike_keep: f32,
+    pub scoring: ScoringConfig,
+}
+
+impl Default for SamplerOptions {
+    fn default() -> Self {
+        Self { generic_phrase: 0.1, lookalike_keep: 0.15, scoring: ScoringConfig::default() }
+    }
+}
+
+/// The actors of an episode as the world builds them (spawn, then look-alike pass).
+pub fn episode_actors(town: &Town, seed: u64, target: usize, keep: f32) -> Actors {
+    let mut actors = Actors::spawn(town, &mut Rng::stream(seed, "actors"));
+    actors.make_target_distinct(target, keep, &mut Rng::stream(seed, "lookalikes"));
+    actors
+}
+
+/// Whether a start pose is valid: free space around the UAV, above the minimum altitude,
+/// inside the distance category, target centre in view and at least half of it visible.
+pub fn start_is_valid(town: &Town, actors: &Actors, target: usize, pose: &Pose4, d_max: f32) -> bool {
+    let limits = UavLimits::default();
+    let p = pose.position();
+    let t = &actors.list[target];
+    if p.z < limits.min_altitude || (p - t.pose.position()).length() > d_max {
+        return false;
+    }
+    let clearance = limits.radius + 0.5;
+    if town.scene.ball_overlaps(p, clearance) || actors.list.iter().any(|a| a.contains(p, clearance)) {
+        return false;
+    }
+    let vis = target_visibility(&CameraModel::default(), pose, &town.scene, &actors.list, target);
+    vis.in_fov && vis.visible_fraction >= 0.5
+}
+
+impl EpisodeSpec {
+    /// Draws an episode in `town` for a target type and distance category (deterministic in `seed`).
+    pub fn sample(town_name: &str, seed: u64, target_type: TargetType, distance: DistanceCategory, options: &SamplerOptions) -> Result<Self> {
+        options.scoring.validate()?;
+        let town = Town::get(town_name)?;
+        let mut rng = Rng::stream(seed, "sampler");
+        let base = Actors::spawn(&town, &mut Rng::stream(seed, "actors"));
+        let mut candidates: Vec<usize> = (0..base.list.len()).filter(|&i| base.list[i].attrs.kind.target_type() == target_type).collect();
+        // Shuffle, then prefer targets whose phrase nobody else shares.
+        for i in (1..candidates.len()).rev() {
+            candidates.swap(i, rng.below(i + 1));
+        }
+        let phrase_count = |i: usize| base.list.iter().filter(|a| a.attrs.phrase() == base.list[i].attrs.phrase()).count();
+        candidates.sort_by_key(|&i| phrase_count(i) > 1);
+        let d_max = distance.max_distance(target_type);
+        let generic = rng.chance(options.generic_phrase);
+        for &target in candidates.iter().take(12) {
+            let actors = episode_actors(&town, seed, target, options.lookalike_keep);
+            let t = &actors.list[target];
+            for _ in 0..30 {
+                let offset = InitialOffset::sample(target_type, distance, &mut rng);
+                let pose = offset.anchor(t.pose.position(), t.pose.yaw);
+                if !start_is_valid(&town, &actors, target, &pose, d_max) {
+                    continue;
+                }
+                let phrase = if generic { t.attrs.generic_phrase().to_string() } else { t.attrs.phrase() };
+                return Ok(Self {
+                    version: SPEC_VERSION,
+                    town: town_name.to_string(),
+                    seed,
+                    target_type,
+                    distance,
+                    target,
+                    instruction: base_instruction(&phrase, distance),
+                    phrase,
+                    offset,
+                    weather: Weather::sample(&mut Rng::stream(seed, "weather")),
+                    scoring: options.scoring,
+                    lookalike_keep: options.lookalike_keep,
+                });
+            }
+        }
+        Err(CoreError::Sampling {
+            what: format!("{town_name} seed {seed} {} {}", target_type.as_str(), distance.as_str()),
+            why: "no target with a free, visible start pose in 12 candidates x 30 offsets".into(),
+        })
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    pub fn from_json(s: &str) -> Result<Self> {
+        let spec: Self = serde_json::from_str(s).map_err(|e| CoreError::Spec(e.to_string()))?;
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Checks every field that JSON alone cannot: the town, the target, ranges.
+    pub fn validate(&self) -> Result<()> {
+        if self.version != SPEC_VERSION {
+            return Err(invalid("version", self.version, &format!("{SPEC_VERSION}")));
+        }
+        crate::town::town_style(&self.town)?;
+        self.offset.validate()?;
+        self.weather.validate()?;
+        self.scoring.validate()?;
+        let n = crate::actors::N_VEHICLES + crate::actors::N_PEDESTRIANS;
+        if self.target >= n {
+            return Err(invalid("target", self.target, &format!("an actor index in [0, {n})")));
+        }
+        let is_ped = self.target >= crate::actors::N_VEHICLES;
+        if is_ped != (self.target_type == TargetType::Pedestrian) {
+            let want = if is_ped { "pedestrian" } else { "vehicle" };
+            return Err(invalid("target_type", self.target_type.as_str(), &format!("{want} (actor {} is a {want})", self.target)));
+        }
+        if !(0.0..=1.0).contains(&self.lookalike_keep) {
+            return Err(invalid("lookalike_keep", self.lookalike_keep, "a probability in [0, 1]"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::town::ALL_TOWNS;
+
+    #[test]
+    fn every_table_corner_is_inside_its_category() {
+        for tt in [TargetType::Vehicle, TargetType::Pedestrian] {
+            for d in DistanceCategory::ALL {
+                let row = pose_row(tt, d);
+                for x in [row.x.0, row.x.1] {
+                    for y in [row.y.0, row.y.1] {
+                        for z in [row.z.0, row.z.1] {
+                            let r = POSE_TABLE_SCALE * (x * x + y * y + z * z).sqrt();
+                            assert!(r <= d.max_distance(tt), "{tt:?} {d:?} corner at {r} m");
+                            assert!(POSE_TABLE_SCALE * z > 0.0);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn sampled_starts_are_valid_in_every_town() {
+        let opts = SamplerOptions::default();
+        for (k, town) in ALL_TOWNS.iter().enumerate() {
+            for tt in [TargetType::Vehicle, TargetType::Pedestrian] {
+                for d in DistanceCategory::ALL {
+                    let seed = 100 + k as u64;
+                    let spec = EpisodeSpec::sample(town, seed, tt, d, &opts).unwrap();
+                    let t = Town::get(town).unwrap();
+                    let actors = episode_actors(&t, seed, spec.target, spec.lookalike_keep);
+                    let target = &actors.list[spec.target];
+                    assert_eq!(target.attrs.kind.target_type(), tt);
+                    let pose = spec.offset.anchor(target.pose.position(), target.pose.yaw);
+                    assert!(start_is_valid(&t, &actors, spec.target, &pose, d.max_distance(tt)));
+                    assert!(spec.instruction.starts_with("Track the "));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn spec_json_round_trip_and_validation() {
+        let spec = EpisodeSpec::sample("Town02", 7, TargetType::Pedestrian, DistanceCategory::Far, &SamplerOptions::default()).unwrap();
+        let back = EpisodeSpec::from_json(&spec.to_json()).unwrap();
+        assert_eq!(spec, back);
+        let again = EpisodeSpec::sample("Town02", 7, TargetType::Pedestrian, DistanceCategory::Far, &SamplerOptions::default()).unwrap();
+        assert_eq!(spec, again);
+        let mut bad = spec.clone();
+        bad.town = "Nowhere".into();
+        assert!(matches!(bad.validate(), Err(CoreError::UnknownTown { .. })));
+        let mut bad = spec.clone();
+        bad.weather.fog_density = 99.0;
+        assert!(bad.validate().unwrap_err().to_string().contains("fog_density"));
+        let mut bad = spec;
+        bad.target = 3;
+        assert!(bad.validate().unwrap_err().to_string().contains("target_type"));
+        assert!(EpisodeSpec::from_json("{").is_err());
+    }
+
+    #[test]
+    fn weather_in_the_papers_ranges() {
+        let mut rng = Rng::new(5);
+        for _ in 0..200 {
+            Weather::sample(&mut rng).validate().unwrap();
+        }
+    }
+}

@@ -1,0 +1,314 @@
+//! The privileged expert of the paper's data collection: it knows the target's true state,
+//! holds the sampled anchor pose behind and above it, feeds the target's velocity forward,
+//! yaws to keep it centred and avoids obstacles with an artificial potential field (APF).
+//!
+//! `Expert` mode quantises each tick's step to multiples of the human demonstrations' step
+//! sizes (error feedback keeps the sum on track); `Perturbed` mode adds continuous noise with
+//! a regression of coefficient 0.6 toward the anchor, and the APF suspends the noise near
+//! obstacles.
+
+use crate::actors::{Actor, TargetType};
+use crate::episode::EpisodeSpec;
+use crate::geometry::{wrap_angle, Pose4, Vec3};
+use crate::rng::Rng;
+use crate::town::Town;
+use crate::world::{Chunk, WorldConfig, CHUNK_LEN};
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExpertMode {
+    Expert,
+    Perturbed,
+}
+
+/// APF parameters (the paper's: repulsion capped at 1.5, margins per obstacle type).
+pub const APF_MAX_REPULSION: f32 = 1.5;
+pub const MARGIN_PEDESTRIAN: f32 = 0.35;
+pub const MARGIN_VEHICLE: f32 = 0.5;
+pub const MARGIN_STATIC: f32 = 0.15;
+/// Distance beyond the margin over which the repulsion fades in (metres).
+const APF_INFLUENCE: f32 = 1.5;
+/// Look-ahead (s) at which moving actors are also checked.
+const ACTOR_LOOKAHEAD: f32 = 0.6;
+const REGRESSION: f32 = 0.6;
+const TRACKING_GAIN: f32 = 0.5;
+
+/// Per-tick step sizes of the human demonstrations.
+fn quantum(target: TargetType) -> [f32; 3] {
+    let horizontal = match target {
+        TargetType::Vehicle => 1.35,
+        TargetType::Pedestrian => 0.1,
+    };
+    [horizontal, 0.35, 3.5f32.to_radians()]
+}
+
+#[derive(Clone, Debug)]
+pub struct Expert {
+    heading: f32,
+    /// Error-feedback residual of the quantiser (x, y, z, yaw).
+    residual: [f32; 4],
+    noise: [f32; 4],
+    rng: Rng,
+}
+
+impl Expert {
+    pub fn new(seed: u64, heading: f32) -> Self {
+        Self { heading, residual: [0.0; 4], noise: [0.0; 4], rng: Rng::stream(seed, "expert") }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub fn plan(
+        &mut self,
+        mode: ExpertMode,
+        town: &Town,
+        actors: &[Actor],
+        target: usize,
+        uav: &Pose4,
+        spec: &EpisodeSpec,
+        config: &WorldConfig,
+    ) -> Chunk {
+        let dt = config.dt();
+        let limits = &config.limits;
+        let t = &actors[target];
+        // A smoothed heading: the anchor swings round with the target, but not with every wobble.
+        self.heading = wrap_angle(self.heading + 0.35 * wrap_angle(t.pose.yaw - self.heading));
+        let near: Vec<&Actor> = actors
+            .iter()
+            .filter(|a| (a.pose.position() - uav.position()).length() < 30.0 + a.velocity.length() * ACTOR_LOOKAHEAD)
+            .collect();
+        let q = quantum(spec.target_type);
+        let mut chunk = [[0.0f32; 4]; CHUNK_LEN];
+        let mut p = *uav;
+        let mut prev_anchor = self.anchor(town, t.pose.position(), spec, limits.min_altitude);
+        let mut residual = self.residual;
+        for (i, out) in chunk.iter_mut().enumerate() {
+            let time = (i + 1) as f32 * dt;
+            let centre = t.pose.position() + t.velocity * time;
+            let anchor = self.anchor(town, centre, spec, limits.min_altitude);
+            let regression = match mode {
+                ExpertMode::Expert => TRACKING_GAIN,
+                ExpertMode::Perturbed => REGRESSION,
+            };
+            let mut step = (anchor - prev_anchor) + (prev_anchor - p.position()) * regression;
+            prev_anchor = anchor;
+            let probe = p.position() + step;
+            let (repulsion, near_obstacle) = apf(town, &near, probe, time, limits.radius);
+            if mode == ExpertMode::Perturbed && i < config.ticks_per_step && !near_obstacle {
+                for k in 0..4 {
+                    self.noise[k] = 0.85 * self.noise[k] + 0.5 * self.rng.normal() * noise_scale(spec.target_type, k);
+                }
+            }
+            let noise = if mode == ExpertMode::Perturbed && !near_obstacle { self.noise } else { [0.0; 4] };
+            step += repulsion + Vec3::new(noise[0], noise[1], noise[2]);
+            let next = p.position() + step;
+            let face = (centre.y - next.y).atan2(centre.x - next.x);
+            let mut d = limits.clamp_step([step.x, step.y, step.z, wrap_angle(face - p.yaw) + noise[3]]);
+            if mode == ExpertMode::Expert {
+                d = quantise(d, &mut residual, q, limits);
+            }
+            if p.z + d[2] < limits.min_altitude {
+                d[2] = (limits.min_altitude - p.z).min(limits.max_vertical);
+            }
+            let safe = safe_step(town, p.position(), Vec3::new(d[0], d[1], d[2]), limits);
+            p = Pose4::new(p.x + safe.x, p.y + safe.y, p.z + safe.z, wrap_angle(p.yaw + d[3]));
+            *out = uav.relative(&p);
+            if i + 1 == config.ticks_per_step {
+                self.residual = residual;
+            }
+        }
+        chunk
+    }
+
+    /// The anchor for a target centre: the sampled offset in the smoothed heading frame, pulled
+    /// in along the line of sight where a building or tree would hide the target.
+    fn anchor(&self, town: &Town, centre: Vec3, spec: &EpisodeSpec, min_altitude: f32) -> Vec3 {
+        let mut a = spec.offset.anchor(centre, self.heading).position();
+        a.z = a.z.max(min_altitude + 0.2);
+        let ray = a - centre;
+        let len = ray.length().max(1e-3);
+        if let Some(hit) = town.scene.cast_ray(centre, ray, 1.0) {
+            let keep = (hit.toi - 1.2 / len).max(0.15);
+            a = centre + ray * keep;
+            a.z = a.z.max(min_altitude + 0.2);
+        }
+        a
+    }
+}
+
+fn noise_scale(target: TargetType, axis: usize) -> f32 {
+    let h = match target {
+        TargetType::Vehicle => 0.25,
+        TargetType::Pedestrian => 0.08,
+    };
+    [h, h, 0.06, 0.02][axis]
+}
+
+/// Rounds each tick's step to multiples of the quanta, carrying the rounding error forward.
+fn quantise(d: [f32; 4], residual: &mut [f32; 4], q: [f32; 3], limits: &crate::uav::UavLimits) -> [f32; 4] {
+    let want = [d[0] + residual[0], d[1] + residual[1], d[2] + residual[2], d[3] + residual[3]];
+    let h = (want[0] * want[0] + want[1] * want[1]).sqrt();
+    let max_h = (limits.max_horizontal / q[0]).floor();
+    let n = (h / q[0]).round().min(max_h);
+    let (hx, hy) = if h > 1e-6 { (want[0] / h * n * q[0], want[1] / h * n * q[0]) } else { (0.0, 0.0) };
+    let z = (want[2] / q[1]).round().clamp(-1.0, 1.0) * q[1];
+    let yaw = (want[3] / q[2]).round().clamp(-1.0, 1.0) * q[2];
+    let out = [hx, hy, z, yaw];
+    for k in 0..4 {
+        // Bound the residual so that a long blocked stretch cannot wind it up.
+        residual[k] = (want[k] - out[k]).clamp(-2.0 * limits.max_horizontal, 2.0 * limits.max_horizontal);
+    }
+    out
+}
+
+/// The APF: repulsion from static geometry and from actors (now and a moment ahead), each
+/// capped at [`APF_MAX_REPULSION`]; also says whether anything is within its margin's reach.
+fn apf(town: &Town, near: &[&Actor], p: Vec3, time: f32, radius: f32) -> (Vec3, bool) {
+    let mut force = Vec3::ZERO;
+    let mut close = false;
+    let reach = MARGIN_STATIC + APF_INFLUENCE;
+    if let Some((point, _)) = town.scene.nearest(p, radius + reach) {
+        let away = p - point;
+        let d = away.length();
+        if d > 1e-4 {
+            force += away / d * push(d - radius, MARGIN_STATIC);
+            close |= d - radius < reach;
+        }
+    }
+    for a in near {
+        let margin = if a.is_vehicle() { MARGIN_VEHICLE } else { MARGIN_PEDESTRIAN };
+        for lead in [0.0, ACTOR_LOOKAHEAD] {
+            let c = a.pose.position() + a.velocity * (time + lead);
+            let moved = Pose4::new(c.x, c.y, c.z, a.pose.yaw);
+            let b = moved.world_to_body(p);
+            let clamped = Vec3::new(b.x.clamp(-a.half.x, a.half.x), b.y.clamp(-a.half.y, a.half.y), b.z.clamp(-a.half.z, a.half.z));
+            let local = b - clamped;
+            let d = local.length();
+            if d - radius > margin + APF_INFLUENCE {
+                continue;
+            }
+            close = true;
+            let away = moved.body_to_world(local) - moved.position();
+            // Flying over traffic is the natural way round it.
+            let dir = if d > 1e-4 { (away / d + Vec3::new(0.0, 0.0, 1.0)).normalize() } else { Vec3::new(0.0, 0.0, 1.0) };
+            force += dir * push(d - radius, margin);
+        }
+    }
+    let m = force.length();
+    if m > APF_MAX_REPULSION {
+        force *= APF_MAX_REPULSION / m;
+    }
+    (force, close)
+}
+
+/// Repulsion magnitude at `clearance` metres for an obstacle with `margin`.
+fn push(clearance: f32, margin: f32) -> f32 {
+    let reach = margin + APF_INFLUENCE;
+    if clearance >= reach {
+        0.0
+    } else {
+        let x = ((reach - clearance) / reach).clamp(0.0, 1.0);
+        (APF_MAX_REPULSION * x * x).min(APF_MAX_REPULSION)
+    }
+}
+
+/// The step the world will execute unchanged: slid along surfaces, inside the per-tick limits
+/// and never below the minimum altitude.
+fn safe_step(town: &Town, from: Vec3, motion: Vec3, limits: &crate::uav::UavLimits) -> Vec3 {
+    let mut m = within_limits(slide(town, from, motion, limits.radius), limits);
+    if from.z + m.z < limits.min_altitude {
+        m.z = (limits.min_altitude - from.z).min(limits.max_vertical);
+        if let Some(hit) = town.scene.cast_ball_separating(from, limits.radius, m) {
+            m *= (hit.toi - 0.02 / m.length().max(1e-3)).max(0.0);
+        }
+    }
+    m
+}
+
+/// Scales a displacement uniformly into the per-tick limits (a prefix of a free straight
+/// motion is free too).
+fn within_limits(m: Vec3, limits: &crate::uav::UavLimits) -> Vec3 {
+    let h = (m.x * m.x + m.y * m.y).sqrt();
+    let mut k: f32 = 1.0;
+    if h > limits.max_horizontal {
+        k = k.min(limits.max_horizontal / h);
+    }
+    if m.z.abs() > limits.max_vertical {
+        k = k.min(limits.max_vertical / m.z.abs());
+    }
+    m * k
+}
+
+/// Collide and slide: moves as far as free space allows, then along the surface; the result is
+/// a straight displacement that is itself free (the world executes straight moves).
+fn slide(town: &Town, from: Vec3, motion: Vec3, body_radius: f32) -> Vec3 {
+    // Sweep with the margin, shrunk to the current clearance when already inside it, so that
+    // motion along or away from a close surface is never blocked.
+    let wanted = body_radius + MARGIN_STATIC;
+    let radius = match town.scene.nearest(from, wanted) {
+        Some((q, _)) => ((q - from).length() - 0.01).clamp(body_radius, wanted),
+        None => wanted,
+    };
+    let end = slide_path(town, from, motion, radius);
+    match town.scene.cast_ball_separating(from, radius, end) {
+        None => end,
+        Some(hit) => end * (hit.toi - 0.02 / end.length().max(1e-3)).max(0.0),
+    }
+}
+
+fn slide_path(town: &Town, from: Vec3, motion: Vec3, radius: f32) -> Vec3 {
+    let mut pos = from;
+    let mut rest = motion;
+    for _ in 0..3 {
+        if rest.length_squared() < 1e-10 {
+            break;
+        }
+        match town.scene.cast_ball_separating(pos, radius, rest) {
+            None => {
+                pos += rest;
+                break;
+            }
+            Some(hit) => {
+                let len = rest.length();
+                let toi = (hit.toi - 0.02 / len).max(0.0);
+                pos += rest * toi;
+                let remaining = rest * (1.0 - toi);
+                let n = hit.normal;
+                rest = remaining - n * remaining.dot(n).min(0.0);
+            }
+        }
+    }
+    pos - from
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::uav::UavLimits;
+
+    #[test]
+    fn quantiser_uses_multiples_and_tracks_the_sum() {
+        let limits = UavLimits::default();
+        let q = quantum(TargetType::Pedestrian);
+        let mut residual = [0.0; 4];
+        let mut sum = [0.0f32; 4];
+        for _ in 0..100 {
+            let d = quantise([0.037, -0.012, 0.05, 0.01], &mut residual, q, &limits);
+            let h = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            assert!(((h / 0.1) - (h / 0.1).round()).abs() < 1e-3, "{h}");
+            assert!(((d[2] / 0.35) - (d[2] / 0.35).round()).abs() < 1e-4);
+            for k in 0..4 {
+                sum[k] += d[k];
+            }
+        }
+        assert!((sum[0] - 3.7).abs() < 0.15 && (sum[2] - 5.0).abs() < 0.4, "{sum:?}");
+    }
+
+    #[test]
+    fn repulsion_is_capped() {
+        assert!(push(0.0, MARGIN_VEHICLE) <= APF_MAX_REPULSION);
+        assert!(push(-1.0, MARGIN_VEHICLE) <= APF_MAX_REPULSION);
+        assert_eq!(push(10.0, MARGIN_STATIC), 0.0);
+        assert!(push(0.2, MARGIN_PEDESTRIAN) > push(1.0, MARGIN_PEDESTRIAN));
+    }
+}

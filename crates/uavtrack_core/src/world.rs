@@ -1,0 +1,214 @@
+//! One episode's world: the town, its actors, the UAV and the scorer, stepped at 5 Hz with
+//! 25 Hz control ticks in between.
+
+use crate::actors::{Actor, Actors};
+use crate::episode::{episode_actors, EpisodeSpec};
+use crate::error::{CoreError, Result};
+use crate::expert::{Expert, ExpertMode};
+use crate::geometry::{relative_pose, CameraModel, Pose4};
+use crate::rng::Rng;
+use crate::scoring::{EpisodeResult, EpisodeScorer, StepScore, Termination};
+use crate::town::Town;
+use crate::uav::{CollisionKind, Uav, UavLimits};
+use crate::visibility::{target_visibility, Visibility};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Steps in an action chunk (the policy contract).
+pub const CHUNK_LEN: usize = 25;
+pub type Chunk = [[f32; 4]; CHUNK_LEN];
+
+/// Actions beyond this magnitude (metres / radians) are not physical and count as invalid control.
+pub const MAX_ACTION_MAGNITUDE: f32 = 1.0e4;
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WorldConfig {
+    pub control_hz: f32,
+    /// Control ticks executed per observation (5 at 25 Hz gives 5 Hz observations).
+    pub ticks_per_step: usize,
+    pub camera: CameraModel,
+    pub limits: UavLimits,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self { control_hz: 25.0, ticks_per_step: 5, camera: CameraModel::default(), limits: UavLimits::default() }
+    }
+}
+
+impl WorldConfig {
+    pub fn dt(&self) -> f32 {
+        1.0 / self.control_hz
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if !(1..=CHUNK_LEN).contains(&self.ticks_per_step) {
+            return Err(crate::error::invalid("ticks_per_step", self.ticks_per_step, &format!("an integer in [1, {CHUNK_LEN}]")));
+        }
+        if !(self.control_hz.is_finite() && self.control_hz > 0.0) {
+            return Err(crate::error::invalid("control_hz", self.control_hz, "a frequency > 0"));
+        }
+        Ok(())
+    }
+}
+
+/// What one step returns.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct StepOutput {
+    pub step: u32,
+    /// `S_t = [vx, vy, vz, yaw_rate]`, body frame.
+    pub state: [f32; 4],
+    /// `P_t = [dx, dy, dz, dyaw]` of the target in the UAV body frame.
+    pub target_pose: [f32; 4],
+    pub score: StepScore,
+    pub visibility: Visibility,
+    pub termination: Termination,
+    pub collision: Option<CollisionKind>,
+    pub uav: Pose4,
+    pub target_world: Pose4,
+}
+
+impl StepOutput {
+    pub fn done(&self) -> bool {
+        self.termination != Termination::Running
+    }
+}
+
+/// Whether a chunk is a valid control: finite and physically bounded.
+pub fn chunk_is_valid(chunk: &[[f32; 4]]) -> bool {
+    chunk.iter().flatten().all(|v| v.is_finite() && v.abs() <= MAX_ACTION_MAGNITUDE)
+}
+
+pub struct World {
+    pub town: Arc<Town>,
+    pub spec: EpisodeSpec,
+    pub config: WorldConfig,
+    pub actors: Actors,
+    pub uav: Uav,
+    pub scorer: EpisodeScorer,
+    traffic: Rng,
+    expert: Expert,
+    last: StepOutput,
+}
+
+impl World {
+    pub fn new(spec: EpisodeSpec, config: WorldConfig) -> Result<Self> {
+        spec.validate()?;
+        config.validate()?;
+        let town = Town::get(&spec.town)?;
+        let actors = episode_actors(&town, spec.seed, spec.target, spec.lookalike_keep);
+        let target = &actors.list[spec.target];
+        let start = spec.offset.anchor(target.pose.position(), target.pose.yaw);
+        let d_max = spec.distance.max_distance(spec.target_type);
+        let expert = Expert::new(spec.seed, target.pose.yaw);
+        let mut world = Self {
+            scorer: EpisodeScorer::new(spec.scoring, d_max),
+            traffic: Rng::stream(spec.seed, "traffic"),
+            uav: Uav::new(start),
+            town,
+            actors,
+            config,
+            expert,
+            last: StepOutput {
+                step: 0,
+                state: [0.0; 4],
+                target_pose: [0.0; 4],
+                score: StepScore::default(),
+                visibility: Visibility::default(),
+                termination: Termination::Running,
+                collision: None,
+                uav: start,
+                target_world: Pose4::default(),
+            },
+            spec,
+        };
+        world.last = world.observe(StepScore::default());
+        Ok(world)
+    }
+
+    pub fn target(&self) -> &Actor {
+        &self.actors.list[self.spec.target]
+    }
+
+    pub fn last(&self) -> &StepOutput {
+        &self.last
+    }
+
+    pub fn done(&self) -> bool {
+        self.scorer.done()
+    }
+
+    fn observe(&self, score: StepScore) -> StepOutput {
+        let t = self.target();
+        let vis = target_visibility(&self.config.camera, &self.uav.pose, &self.town.scene, &self.actors.list, self.spec.target);
+        StepOutput {
+            step: self.scorer.steps,
+            state: self.uav.state,
+            target_pose: relative_pose(&self.uav.pose, &t.pose),
+            score,
+            visibility: vis,
+            termination: self.scorer.termination,
+            collision: self.uav.collision,
+            uav: self.uav.pose,
+            target_world: t.pose,
+        }
+    }
+
+    /// Executes the first `ticks_per_step` displacements of `chunk` and scores the step.
+    ///
+    /// A chunk with NaN, Inf or absurd values is an invalid control: the UAV holds its pose,
+    /// the step is untracked, and the episode goes on.
+    pub fn step(&mut self, chunk: &[[f32; 4]]) -> Result<StepOutput> {
+        if chunk.len() != CHUNK_LEN {
+            return Err(CoreError::ActionShape { got: format!("[{}, 4]", chunk.len()), expected: format!("[{CHUNK_LEN}, 4]") });
+        }
+        if self.done() {
+            return Err(CoreError::EpisodeNotRunning(format!("it ended with {:?} at step {}; call reset", self.scorer.termination, self.scorer.steps)));
+        }
+        let valid = chunk_is_valid(chunk);
+        let origin = self.uav.pose;
+        let dt = self.config.dt();
+        for i in 0..self.config.ticks_per_step {
+            self.actors.tick(&self.town, dt, &mut self.traffic);
+            if let Some(kind) = self.uav.hit_by_actor(&self.actors.list, self.config.limits.radius) {
+                self.uav.collision = Some(kind);
+                self.uav.state = [0.0; 4];
+                break;
+            }
+            let desired = if valid { origin.compose(chunk[i]) } else { origin };
+            self.uav.tick(&desired, &self.config.limits, &self.town.scene, &self.actors.list, dt);
+            if self.uav.collision.is_some() {
+                break;
+            }
+        }
+        let distance = (self.uav.pose.position() - self.target().pose.position()).length();
+        let vis = target_visibility(&self.config.camera, &self.uav.pose, &self.town.scene, &self.actors.list, self.spec.target);
+        let score = self.scorer.record(valid, vis.in_fov, vis.visible_fraction, distance, self.uav.collision.is_some());
+        let mut out = self.observe(score);
+        out.visibility = vis;
+        self.last = out;
+        Ok(out)
+    }
+
+    /// The privileged expert's chunk for the current state.
+    pub fn expert_chunk(&mut self, mode: ExpertMode) -> Chunk {
+        let t = self.spec.target;
+        self.expert.plan(mode, &self.town, &self.actors.list, t, &self.uav.pose, &self.spec, &self.config)
+    }
+
+    pub fn result(&self) -> EpisodeResult {
+        EpisodeResult {
+            town: self.spec.town.clone(),
+            seed: self.spec.seed,
+            target_type: self.spec.target_type,
+            distance: self.spec.distance,
+            instruction: self.spec.instruction.clone(),
+            steps: self.scorer.steps,
+            tracked_steps: self.scorer.tracked_steps,
+            success: self.scorer.termination == Termination::Success,
+            termination: self.scorer.termination,
+            collision: self.uav.collision.is_some(),
+            invalid_controls: self.scorer.invalid_controls,
+        }
+    }
+}
