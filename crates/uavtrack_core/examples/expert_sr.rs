@@ -18,7 +18,8 @@ fn main() {
                 let specs: Vec<EpisodeSpec> = (0..n)
                     .map(|k| {
                         let town = towns[(k as usize) % towns.len()];
-                        EpisodeSpec::sample(town, 1000 + k, tt, d, &SamplerOptions::default()).unwrap()
+                        EpisodeSpec::sample(town, 1000 + k, tt, d, &SamplerOptions::default())
+                            .unwrap()
                     })
                     .collect();
                 let t0 = std::time::Instant::now();
@@ -27,9 +28,20 @@ fn main() {
                 let fails: Vec<String> = rs
                     .iter()
                     .filter(|r| !r.success)
-                    .map(|r| format!("{}:{}:{}@{}", r.town, r.seed, r.termination.as_str(), r.steps))
+                    .map(|r| {
+                        format!(
+                            "{}:{}:{}@{}",
+                            r.town,
+                            r.seed,
+                            r.termination.as_str(),
+                            r.steps
+                        )
+                    })
                     .collect();
-                let coll = rs.iter().filter(|r| r.termination == Termination::Collision).count();
+                let coll = rs
+                    .iter()
+                    .filter(|r| r.termination == Termination::Collision)
+                    .count();
                 println!(
                     "{label:6} {:10} {:8} SR {:.2} ATF {:6.1} coll {coll} ({:.1}s) {}",
                     tt.as_str(),

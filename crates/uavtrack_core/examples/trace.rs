@@ -8,17 +8,31 @@ use uavtrack_core::world::{World, WorldConfig};
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let tt = if a[3] == "vehicle" { TargetType::Vehicle } else { TargetType::Pedestrian };
+    let tt = if a[3] == "vehicle" {
+        TargetType::Vehicle
+    } else {
+        TargetType::Pedestrian
+    };
     let d = match a[4].as_str() {
         "close" => DistanceCategory::Close,
         "suitable" => DistanceCategory::Suitable,
         _ => DistanceCategory::Far,
     };
     let policy = BuiltinPolicy::parse(a.get(5).map(String::as_str).unwrap_or("expert")).unwrap();
-    let spec = EpisodeSpec::sample(&a[1], a[2].parse().unwrap(), tt, d, &SamplerOptions::default()).unwrap();
+    let spec = EpisodeSpec::sample(
+        &a[1],
+        a[2].parse().unwrap(),
+        tt,
+        d,
+        &SamplerOptions::default(),
+    )
+    .unwrap();
     println!("{}", spec.to_json());
     let mut w = World::new(spec, WorldConfig::default()).unwrap();
-    let every: u32 = std::env::var("EVERY").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
+    let every: u32 = std::env::var("EVERY")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10);
     while !w.done() {
         let c = policy.act(&mut w);
         let o = w.step(&c).unwrap();

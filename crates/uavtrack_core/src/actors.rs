@@ -128,8 +128,18 @@ const CAR_MODELS: [(&str, [f32; 3]); 5] = [
     ("coupe", [4.4, 1.8, 1.3]),
 ];
 const CLOTHES: [[u8; 3]; 12] = [
-    [200, 40, 40], [40, 70, 160], [240, 240, 235], [30, 30, 35], [60, 130, 70], [230, 200, 60],
-    [120, 80, 150], [220, 120, 60], [110, 110, 115], [150, 100, 70], [70, 160, 190], [230, 150, 170],
+    [200, 40, 40],
+    [40, 70, 160],
+    [240, 240, 235],
+    [30, 30, 35],
+    [60, 130, 70],
+    [230, 200, 60],
+    [120, 80, 150],
+    [220, 120, 60],
+    [110, 110, 115],
+    [150, 100, 70],
+    [70, 160, 190],
+    [230, 150, 170],
 ];
 
 fn paint(rng: &mut Rng) -> [u8; 3] {
@@ -168,7 +178,11 @@ pub fn sample_pedestrian_attributes(rng: &mut Rng) -> Attributes {
         1 => AgeBracket::Teenager,
         _ => AgeBracket::Child,
     };
-    let gender = if rng.chance(0.5) { Gender::Male } else { Gender::Female };
+    let gender = if rng.chance(0.5) {
+        Gender::Male
+    } else {
+        Gender::Female
+    };
     let height = match (age, gender) {
         (AgeBracket::Adult, Gender::Male) => rng.range(1.70, 1.88),
         (AgeBracket::Adult, Gender::Female) => rng.range(1.58, 1.74),
@@ -214,7 +228,11 @@ impl Turn {
             length += ((q[0] - prev[0]).powi(2) + (q[1] - prev[1]).powi(2)).sqrt();
             prev = q;
         }
-        Self { p, t: 0.0, length: length.max(0.5) }
+        Self {
+            p,
+            t: 0.0,
+            length: length.max(0.5),
+        }
     }
 }
 
@@ -264,6 +282,8 @@ pub struct PedestrianMotion {
 pub enum Motion {
     Vehicle(VehicleMotion),
     Pedestrian(PedestrianMotion),
+    /// Does not move (hand-made scenes, tests).
+    Parked,
 }
 
 /// One actor of the episode.
@@ -280,13 +300,15 @@ pub struct Actor {
 
 impl Actor {
     pub fn is_vehicle(&self) -> bool {
-        matches!(self.motion, Motion::Vehicle(_))
+        self.attrs.kind != ActorKind::Pedestrian
     }
 
     /// Whether a world point lies inside the actor's box grown by `margin`.
     pub fn contains(&self, p: Vec3, margin: f32) -> bool {
         let b = self.pose.world_to_body(p);
-        b.x.abs() <= self.half.x + margin && b.y.abs() <= self.half.y + margin && b.z.abs() <= self.half.z + margin
+        b.x.abs() <= self.half.x + margin
+            && b.y.abs() <= self.half.y + margin
+            && b.z.abs() <= self.half.z + margin
     }
 
     /// The 8 corners of the box scaled by `shrink` (1.0 = the box itself) and its centre.
@@ -297,7 +319,9 @@ impl Actor {
         for sx in [-1.0, 1.0] {
             for sy in [-1.0, 1.0] {
                 for sz in [-1.0, 1.0] {
-                    out[k] = self.pose.body_to_world(Vec3::new(sx * h.x, sy * h.y, sz * h.z));
+                    out[k] = self
+                        .pose
+                        .body_to_world(Vec3::new(sx * h.x, sy * h.y, sz * h.z));
                     k += 1;
                 }
             }
@@ -315,7 +339,11 @@ pub struct Actors {
 
 fn choose_next_edge(town: &Town, edge: usize, rng: &mut Rng) -> usize {
     let e = &town.lane_edges[edge];
-    let options: Vec<usize> = town.out_edges[e.to].iter().copied().filter(|&o| town.lane_edges[o].to != e.from).collect();
+    let options: Vec<usize> = town.out_edges[e.to]
+        .iter()
+        .copied()
+        .filter(|&o| town.lane_edges[o].to != e.from)
+        .collect();
     if options.is_empty() {
         return town.out_edges[e.to][0];
     }
@@ -339,7 +367,9 @@ impl Actors {
     pub fn spawn(town: &Town, rng: &mut Rng) -> Actors {
         let mut bodies = RigidBodySet::new();
         let mut list = Vec::with_capacity(N_VEHICLES + N_PEDESTRIANS);
-        let lengths: Vec<f32> = (0..town.lane_edges.len()).map(|e| town.edge_length(e)).collect();
+        let lengths: Vec<f32> = (0..town.lane_edges.len())
+            .map(|e| town.edge_length(e))
+            .collect();
         let mut tries = 0;
         while list.len() < N_VEHICLES && tries < 10_000 {
             tries += 1;
@@ -347,7 +377,10 @@ impl Actors {
             let lane = rng.below(town.lane_edges[edge].lanes as usize) as u8;
             let s = rng.range(2.0, lengths[edge] - 2.0);
             let p = town.lane_point(edge, lane, s);
-            if list.iter().any(|a: &Actor| (a.pose.position() - p).length() < 12.0) {
+            if list
+                .iter()
+                .any(|a: &Actor| (a.pose.position() - p).length() < 12.0)
+            {
                 continue;
             }
             let attrs = sample_vehicle_attributes(rng);
@@ -368,7 +401,12 @@ impl Actors {
         }
         let walk = &town.walk;
         let walk_edges: Vec<(usize, usize)> = (0..walk.nodes.len())
-            .flat_map(|a| walk.adjacency[a].iter().filter(|(_, c)| !c).map(move |&(b, _)| (a, b)))
+            .flat_map(|a| {
+                walk.adjacency[a]
+                    .iter()
+                    .filter(|(_, c)| !c)
+                    .map(move |&(b, _)| (a, b))
+            })
             .collect();
         for _ in 0..N_PEDESTRIANS {
             let (from, to) = *rng.pick(&walk_edges);
@@ -408,9 +446,20 @@ impl Actors {
     }
 
     fn make(bodies: &mut RigidBodySet, attrs: Attributes, motion: Motion) -> Actor {
-        let half = Vec3::new(attrs.size[0] * 0.5, attrs.size[1] * 0.5, attrs.size[2] * 0.5);
+        let half = Vec3::new(
+            attrs.size[0] * 0.5,
+            attrs.size[1] * 0.5,
+            attrs.size[2] * 0.5,
+        );
         let body = bodies.insert(RigidBodyBuilder::kinematic_position_based().build());
-        Actor { attrs, pose: Pose4::default(), velocity: Vec3::ZERO, half, motion, body }
+        Actor {
+            attrs,
+            pose: Pose4::default(),
+            velocity: Vec3::ZERO,
+            half,
+            motion,
+            body,
+        }
     }
 
     /// Recomputes an actor's pose from its motion state.
@@ -419,6 +468,7 @@ impl Actors {
         let (x, y, yaw) = match &a.motion {
             Motion::Vehicle(v) => vehicle_xy_yaw(town, v),
             Motion::Pedestrian(p) => pedestrian_xy_yaw(town, p, a.pose.yaw),
+            Motion::Parked => return,
         };
         a.pose = Pose4::new(x, y, a.half.z, yaw);
     }
@@ -464,7 +514,11 @@ impl Actors {
 
     /// Advances every actor by `dt` seconds.
     pub fn tick(&mut self, town: &Town, dt: f32, rng: &mut Rng) {
-        let snapshot: Vec<(Pose4, Vec3, bool)> = self.list.iter().map(|a| (a.pose, a.half, a.is_vehicle())).collect();
+        let snapshot: Vec<(Pose4, Vec3, bool)> = self
+            .list
+            .iter()
+            .map(|a| (a.pose, a.half, a.is_vehicle()))
+            .collect();
         for i in 0..self.list.len() {
             let before = self.list[i].pose;
             let a = &mut self.list[i];
@@ -474,6 +528,7 @@ impl Actors {
                     drive(town, v, &a.attrs, gap, dt, rng);
                 }
                 Motion::Pedestrian(p) => walk(town, p, dt, rng),
+                Motion::Parked => {}
             }
             self.place(town, i);
             let a = &mut self.list[i];
@@ -484,7 +539,9 @@ impl Actors {
 }
 
 fn seg_len(a: [f32; 2], b: [f32; 2]) -> f32 {
-    ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt().max(1e-3)
+    ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2))
+        .sqrt()
+        .max(1e-3)
 }
 
 fn vehicle_xy_yaw(town: &Town, v: &VehicleMotion) -> (f32, f32, f32) {
@@ -504,7 +561,11 @@ fn pedestrian_xy_yaw(town: &Town, p: &PedestrianMotion, yaw_before: f32) -> (f32
     let b = town.walk.nodes[p.to];
     let len = seg_len(a, b);
     let d = [(b[0] - a[0]) / len, (b[1] - a[1]) / len];
-    let lat = if p.crossing { p.lateral * 0.5 } else { p.lateral };
+    let lat = if p.crossing {
+        p.lateral * 0.5
+    } else {
+        p.lateral
+    };
     let x = a[0] + d[0] * p.s - d[1] * lat;
     let y = a[1] + d[1] * p.s + d[0] * lat;
     let heading = d[1].atan2(d[0]);
@@ -547,7 +608,11 @@ fn leader_gap(i: usize, snapshot: &[(Pose4, Vec3, bool)]) -> f32 {
 fn drive(town: &Town, v: &mut VehicleMotion, attrs: &Attributes, gap: f32, dt: f32, rng: &mut Rng) {
     const TURN_SPEED: f32 = 6.0;
     const BRAKE: f32 = 6.0;
-    let accel = if attrs.kind == ActorKind::Bicycle { 1.5 } else { 2.5 };
+    let accel = if attrs.kind == ActorKind::Bicycle {
+        1.5
+    } else {
+        2.5
+    };
     let cruise = cruise_speed(town, v, attrs);
     let mut target = cruise;
     let edge_len = town.edge_length(v.edge);
@@ -610,7 +675,12 @@ fn drive(town: &Town, v: &mut VehicleMotion, attrs: &Attributes, gap: f32, dt: f
                 let next_lane = v.lane.min(town.lane_edges[v.next_edge].lanes - 1);
                 let p0 = town.lane_point(v.edge, v.lane, len);
                 let p2 = town.lane_point(v.next_edge, next_lane, 0.0);
-                v.turn = Some(Turn::new(p0, p2, town.lane_edges[v.edge].dir, town.lane_edges[v.next_edge].dir));
+                v.turn = Some(Turn::new(
+                    p0,
+                    p2,
+                    town.lane_edges[v.edge].dir,
+                    town.lane_edges[v.next_edge].dir,
+                ));
                 v.s = len;
             }
         }
@@ -632,7 +702,11 @@ fn walk(town: &Town, p: &mut PedestrianMotion, dt: f32, rng: &mut Rng) {
         }
         ds -= len - p.s;
         // Arrived at a corner: maybe pause, then pick where to go (rarely back).
-        let options: Vec<(usize, bool)> = g.adjacency[p.to].iter().copied().filter(|(n, _)| *n != p.from).collect();
+        let options: Vec<(usize, bool)> = g.adjacency[p.to]
+            .iter()
+            .copied()
+            .filter(|(n, _)| *n != p.from)
+            .collect();
         let (next, crossing) = if options.is_empty() || rng.chance(0.03) {
             (p.from, p.crossing)
         } else {
@@ -692,7 +766,10 @@ mod tests {
                 if (a.pose.position() - *s).length() > 20.0 {
                     moved += 1;
                 }
-                assert!(!town.scene.ball_overlaps(a.pose.position(), 0.3), "vehicle inside a building");
+                assert!(
+                    !town.scene.ball_overlaps(a.pose.position(), 0.3),
+                    "vehicle inside a building"
+                );
             }
         }
         assert!(moved > N_VEHICLES / 2, "only {moved} vehicles moved");
@@ -706,7 +783,12 @@ mod tests {
         for _ in 0..500 {
             actors.tick(&town, 0.04, &mut rng);
         }
-        let moved = actors.list.iter().zip(&start).filter(|(a, s)| !a.is_vehicle() && (a.pose.position() - **s).length() > 5.0).count();
+        let moved = actors
+            .list
+            .iter()
+            .zip(&start)
+            .filter(|(a, s)| !a.is_vehicle() && (a.pose.position() - **s).length() > 5.0)
+            .count();
         assert!(moved > N_PEDESTRIANS / 2, "{moved}");
     }
 
@@ -716,9 +798,15 @@ mod tests {
         for _ in 0..50 {
             let v = sample_vehicle_attributes(&mut rng);
             let p = v.phrase();
-            assert!(p.ends_with(" vehicle") || p.ends_with(" bicycle") || p.ends_with(" motorcycle"), "{p}");
+            assert!(
+                p.ends_with(" vehicle") || p.ends_with(" bicycle") || p.ends_with(" motorcycle"),
+                "{p}"
+            );
             let w = sample_pedestrian_attributes(&mut rng).phrase();
-            assert!(w.ends_with(" pedestrian") && w.split(' ').count() == 3, "{w}");
+            assert!(
+                w.ends_with(" pedestrian") && w.split(' ').count() == 3,
+                "{w}"
+            );
         }
     }
 
@@ -729,7 +817,12 @@ mod tests {
         let mut rng = Rng::new(3);
         actors.make_target_distinct(target, 0.15, &mut rng);
         let phrase = actors.list[target].attrs.phrase();
-        let same = actors.list.iter().filter(|a| a.attrs.phrase() == phrase).count() - 1;
+        let same = actors
+            .list
+            .iter()
+            .filter(|a| a.attrs.phrase() == phrase)
+            .count()
+            - 1;
         assert!(same <= 2, "{same} look-alikes of {phrase}");
     }
 }

@@ -113,7 +113,8 @@ mod tests {
 
     #[test]
     fn every_paint_has_a_name() {
-        let names: std::collections::BTreeSet<_> = CAR_PAINTS.iter().map(|p| color_name(p.0)).collect();
+        let names: std::collections::BTreeSet<_> =
+            CAR_PAINTS.iter().map(|p| color_name(p.0)).collect();
         assert!(names.len() >= 15, "{names:?}");
     }
 }

@@ -68,7 +68,10 @@ impl Weather {
     }
 
     pub fn sample(rng: &mut Rng) -> Self {
-        let v: Vec<f32> = WEATHER_RANGES.iter().map(|(_, lo, hi)| rng.range(*lo, *hi)).collect();
+        let v: Vec<f32> = WEATHER_RANGES
+            .iter()
+            .map(|(_, lo, hi)| rng.range(*lo, *hi))
+            .collect();
         Self {
             cloudiness: v[0],
             precipitation: v[1],
@@ -85,7 +88,11 @@ impl Weather {
     pub fn validate(&self) -> Result<()> {
         for ((name, lo, hi), v) in WEATHER_RANGES.iter().zip(self.values()) {
             if !(v.is_finite() && v >= *lo && v <= *hi) {
-                return Err(invalid(&format!("weather.{name}"), v, &format!("a value in [{lo}, {hi}]")));
+                return Err(invalid(
+                    &format!("weather.{name}"),
+                    v,
+                    &format!("a value in [{lo}, {hi}]"),
+                ));
             }
         }
         Ok(())
@@ -141,12 +148,42 @@ pub fn pose_row(target: TargetType, distance: DistanceCategory) -> PoseRow {
     let py = [(-8.0, 8.0), (-50.0, -8.0), (8.0, 50.0)];
     use DistanceCategory::*;
     match (target, distance) {
-        (TargetType::Vehicle, Close) => PoseRow { x: (-2.5, -1.75), y: (-3.0, 3.0), z: (0.2, 1.5), yaw: vy },
-        (TargetType::Vehicle, Suitable) => PoseRow { x: (-4.0, -1.0), y: (-2.0, 2.0), z: (0.3, 2.5), yaw: vy },
-        (TargetType::Vehicle, Far) => PoseRow { x: (-8.0, -2.0), y: (-1.5, 1.5), z: (0.6, 5.0), yaw: vy },
-        (TargetType::Pedestrian, Close) => PoseRow { x: (-1.5, -0.5), y: (-0.5, 0.5), z: (0.1, 0.7), yaw: py },
-        (TargetType::Pedestrian, Suitable) => PoseRow { x: (-2.0, -0.8), y: (-1.0, 1.0), z: (0.2, 1.5), yaw: py },
-        (TargetType::Pedestrian, Far) => PoseRow { x: (-4.0, -1.6), y: (-0.8, 0.8), z: (0.4, 3.0), yaw: py },
+        (TargetType::Vehicle, Close) => PoseRow {
+            x: (-2.5, -1.75),
+            y: (-3.0, 3.0),
+            z: (0.2, 1.5),
+            yaw: vy,
+        },
+        (TargetType::Vehicle, Suitable) => PoseRow {
+            x: (-4.0, -1.0),
+            y: (-2.0, 2.0),
+            z: (0.3, 2.5),
+            yaw: vy,
+        },
+        (TargetType::Vehicle, Far) => PoseRow {
+            x: (-8.0, -2.0),
+            y: (-1.5, 1.5),
+            z: (0.6, 5.0),
+            yaw: vy,
+        },
+        (TargetType::Pedestrian, Close) => PoseRow {
+            x: (-1.5, -0.5),
+            y: (-0.5, 0.5),
+            z: (0.1, 0.7),
+            yaw: py,
+        },
+        (TargetType::Pedestrian, Suitable) => PoseRow {
+            x: (-2.0, -0.8),
+            y: (-1.0, 1.0),
+            z: (0.2, 1.5),
+            yaw: py,
+        },
+        (TargetType::Pedestrian, Far) => PoseRow {
+            x: (-4.0, -1.6),
+            y: (-0.8, 0.8),
+            z: (0.4, 3.0),
+            yaw: py,
+        },
     }
 }
 
@@ -183,7 +220,12 @@ impl InitialOffset {
     }
 
     pub fn validate(&self) -> Result<()> {
-        for (name, v) in [("x", self.x), ("y", self.y), ("z", self.z), ("yaw_deg", self.yaw_deg)] {
+        for (name, v) in [
+            ("x", self.x),
+            ("y", self.y),
+            ("z", self.z),
+            ("yaw_deg", self.yaw_deg),
+        ] {
             if !v.is_finite() {
                 return Err(invalid(&format!("offset.{name}"), v, "a finite number"));
             }
@@ -216,7 +258,10 @@ pub struct EpisodeSpec {
 
 /// The base instruction template of the paper.
 pub fn base_instruction(phrase: &str, distance: DistanceCategory) -> String {
-    format!("Track the {phrase} at a {} distance.", distance.instruction_word())
+    format!(
+        "Track the {phrase} at a {} distance.",
+        distance.instruction_word()
+    )
 }
 
 /// Options of the sampler.
@@ -230,7 +275,11 @@ pub struct SamplerOptions {
 
 impl Default for SamplerOptions {
     fn default() -> Self {
-        Self { generic_phrase: 0.1, lookalike_keep: 0.15, scoring: ScoringConfig::default() }
+        Self {
+            generic_phrase: 0.1,
+            lookalike_keep: 0.15,
+            scoring: ScoringConfig::default(),
+        }
     }
 }
 
@@ -243,7 +292,13 @@ pub fn episode_actors(town: &Town, seed: u64, target: usize, keep: f32) -> Actor
 
 /// Whether a start pose is valid: free space around the UAV, above the minimum altitude,
 /// inside the distance category, target centre in view and at least half of it visible.
-pub fn start_is_valid(town: &Town, actors: &Actors, target: usize, pose: &Pose4, d_max: f32) -> bool {
+pub fn start_is_valid(
+    town: &Town,
+    actors: &Actors,
+    target: usize,
+    pose: &Pose4,
+    d_max: f32,
+) -> bool {
     let limits = UavLimits::default();
     let p = pose.position();
     let t = &actors.list[target];
@@ -251,26 +306,47 @@ pub fn start_is_valid(town: &Town, actors: &Actors, target: usize, pose: &Pose4,
         return false;
     }
     let clearance = limits.radius + 0.5;
-    if town.scene.ball_overlaps(p, clearance) || actors.list.iter().any(|a| a.contains(p, clearance)) {
+    if town.scene.ball_overlaps(p, clearance)
+        || actors.list.iter().any(|a| a.contains(p, clearance))
+    {
         return false;
     }
-    let vis = target_visibility(&CameraModel::default(), pose, &town.scene, &actors.list, target);
+    let vis = target_visibility(
+        &CameraModel::default(),
+        pose,
+        &town.scene,
+        &actors.list,
+        target,
+    );
     vis.in_fov && vis.visible_fraction >= 0.5
 }
 
 impl EpisodeSpec {
     /// Draws an episode in `town` for a target type and distance category (deterministic in `seed`).
-    pub fn sample(town_name: &str, seed: u64, target_type: TargetType, distance: DistanceCategory, options: &SamplerOptions) -> Result<Self> {
+    pub fn sample(
+        town_name: &str,
+        seed: u64,
+        target_type: TargetType,
+        distance: DistanceCategory,
+        options: &SamplerOptions,
+    ) -> Result<Self> {
         options.scoring.validate()?;
         let town = Town::get(town_name)?;
         let mut rng = Rng::stream(seed, "sampler");
         let base = Actors::spawn(&town, &mut Rng::stream(seed, "actors"));
-        let mut candidates: Vec<usize> = (0..base.list.len()).filter(|&i| base.list[i].attrs.kind.target_type() == target_type).collect();
+        let mut candidates: Vec<usize> = (0..base.list.len())
+            .filter(|&i| base.list[i].attrs.kind.target_type() == target_type)
+            .collect();
         // Shuffle, then prefer targets whose phrase nobody else shares.
         for i in (1..candidates.len()).rev() {
             candidates.swap(i, rng.below(i + 1));
         }
-        let phrase_count = |i: usize| base.list.iter().filter(|a| a.attrs.phrase() == base.list[i].attrs.phrase()).count();
+        let phrase_count = |i: usize| {
+            base.list
+                .iter()
+                .filter(|a| a.attrs.phrase() == base.list[i].attrs.phrase())
+                .count()
+        };
         candidates.sort_by_key(|&i| phrase_count(i) > 1);
         let d_max = distance.max_distance(target_type);
         let generic = rng.chance(options.generic_phrase);
@@ -283,7 +359,11 @@ impl EpisodeSpec {
                 if !start_is_valid(&town, &actors, target, &pose, d_max) {
                     continue;
                 }
-                let phrase = if generic { t.attrs.generic_phrase().to_string() } else { t.attrs.phrase() };
+                let phrase = if generic {
+                    t.attrs.generic_phrase().to_string()
+                } else {
+                    t.attrs.phrase()
+                };
                 return Ok(Self {
                     version: SPEC_VERSION,
                     town: town_name.to_string(),
@@ -301,7 +381,11 @@ impl EpisodeSpec {
             }
         }
         Err(CoreError::Sampling {
-            what: format!("{town_name} seed {seed} {} {}", target_type.as_str(), distance.as_str()),
+            what: format!(
+                "{town_name} seed {seed} {} {}",
+                target_type.as_str(),
+                distance.as_str()
+            ),
             why: "no target with a free, visible start pose in 12 candidates x 30 offsets".into(),
         })
     }
@@ -327,15 +411,27 @@ impl EpisodeSpec {
         self.scoring.validate()?;
         let n = crate::actors::N_VEHICLES + crate::actors::N_PEDESTRIANS;
         if self.target >= n {
-            return Err(invalid("target", self.target, &format!("an actor index in [0, {n})")));
+            return Err(invalid(
+                "target",
+                self.target,
+                &format!("an actor index in [0, {n})"),
+            ));
         }
         let is_ped = self.target >= crate::actors::N_VEHICLES;
         if is_ped != (self.target_type == TargetType::Pedestrian) {
             let want = if is_ped { "pedestrian" } else { "vehicle" };
-            return Err(invalid("target_type", self.target_type.as_str(), &format!("{want} (actor {} is a {want})", self.target)));
+            return Err(invalid(
+                "target_type",
+                self.target_type.as_str(),
+                &format!("{want} (actor {} is a {want})", self.target),
+            ));
         }
         if !(0.0..=1.0).contains(&self.lookalike_keep) {
-            return Err(invalid("lookalike_keep", self.lookalike_keep, "a probability in [0, 1]"));
+            return Err(invalid(
+                "lookalike_keep",
+                self.lookalike_keep,
+                "a probability in [0, 1]",
+            ));
         }
         Ok(())
     }
@@ -377,7 +473,13 @@ mod tests {
                     let target = &actors.list[spec.target];
                     assert_eq!(target.attrs.kind.target_type(), tt);
                     let pose = spec.offset.anchor(target.pose.position(), target.pose.yaw);
-                    assert!(start_is_valid(&t, &actors, spec.target, &pose, d.max_distance(tt)));
+                    assert!(start_is_valid(
+                        &t,
+                        &actors,
+                        spec.target,
+                        &pose,
+                        d.max_distance(tt)
+                    ));
                     assert!(spec.instruction.starts_with("Track the "));
                 }
             }
@@ -386,20 +488,42 @@ mod tests {
 
     #[test]
     fn spec_json_round_trip_and_validation() {
-        let spec = EpisodeSpec::sample("Town02", 7, TargetType::Pedestrian, DistanceCategory::Far, &SamplerOptions::default()).unwrap();
+        let spec = EpisodeSpec::sample(
+            "Town02",
+            7,
+            TargetType::Pedestrian,
+            DistanceCategory::Far,
+            &SamplerOptions::default(),
+        )
+        .unwrap();
         let back = EpisodeSpec::from_json(&spec.to_json()).unwrap();
         assert_eq!(spec, back);
-        let again = EpisodeSpec::sample("Town02", 7, TargetType::Pedestrian, DistanceCategory::Far, &SamplerOptions::default()).unwrap();
+        let again = EpisodeSpec::sample(
+            "Town02",
+            7,
+            TargetType::Pedestrian,
+            DistanceCategory::Far,
+            &SamplerOptions::default(),
+        )
+        .unwrap();
         assert_eq!(spec, again);
         let mut bad = spec.clone();
         bad.town = "Nowhere".into();
         assert!(matches!(bad.validate(), Err(CoreError::UnknownTown { .. })));
         let mut bad = spec.clone();
         bad.weather.fog_density = 99.0;
-        assert!(bad.validate().unwrap_err().to_string().contains("fog_density"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("fog_density"));
         let mut bad = spec;
         bad.target = 3;
-        assert!(bad.validate().unwrap_err().to_string().contains("target_type"));
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("target_type"));
         assert!(EpisodeSpec::from_json("{").is_err());
     }
 

@@ -46,6 +46,9 @@ fn quantum(target: TargetType) -> [f32; 3] {
 #[derive(Clone, Debug)]
 pub struct Expert {
     heading: f32,
+    /// Shift of the anchor (m, target heading frame) to a viewpoint from which the target is
+    /// visible; chosen while it is hidden, relaxed once it is seen again.
+    shift: Vec3,
     /// Error-feedback residual of the quantiser (x, y, z, yaw).
     residual: [f32; 4],
     noise: [f32; 4],
@@ -54,7 +57,13 @@ pub struct Expert {
 
 impl Expert {
     pub fn new(seed: u64, heading: f32) -> Self {
-        Self { heading, residual: [0.0; 4], noise: [0.0; 4], rng: Rng::stream(seed, "expert") }
+        Self {
+            heading,
+            shift: Vec3::ZERO,
+            residual: [0.0; 4],
+            noise: [0.0; 4],
+            rng: Rng::stream(seed, "expert"),
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -65,17 +74,28 @@ impl Expert {
         actors: &[Actor],
         target: usize,
         uav: &Pose4,
+        visible_fraction: f32,
         spec: &EpisodeSpec,
         config: &WorldConfig,
     ) -> Chunk {
         let dt = config.dt();
         let limits = &config.limits;
         let t = &actors[target];
+        if visible_fraction < 0.5 {
+            if let Some(shift) = self.find_viewpoint(town, actors, target, spec, limits) {
+                self.shift = shift;
+            }
+        } else {
+            self.shift *= 0.9;
+        }
         // A smoothed heading: the anchor swings round with the target, but not with every wobble.
         self.heading = wrap_angle(self.heading + 0.35 * wrap_angle(t.pose.yaw - self.heading));
         let near: Vec<&Actor> = actors
             .iter()
-            .filter(|a| (a.pose.position() - uav.position()).length() < 30.0 + a.velocity.length() * ACTOR_LOOKAHEAD)
+            .filter(|a| {
+                (a.pose.position() - uav.position()).length()
+                    < 30.0 + a.velocity.length() * ACTOR_LOOKAHEAD
+            })
             .collect();
         let q = quantum(spec.target_type);
         let mut chunk = [[0.0f32; 4]; CHUNK_LEN];
@@ -92,26 +112,42 @@ impl Expert {
             };
             let mut step = (anchor - prev_anchor) + (prev_anchor - p.position()) * regression;
             prev_anchor = anchor;
-            let probe = p.position() + step;
-            let (repulsion, near_obstacle) = apf(town, &near, probe, time, limits.radius);
+            let (repulsion, near_obstacle) = apf(town, &near, p.position(), time, limits.radius);
             if mode == ExpertMode::Perturbed && i < config.ticks_per_step && !near_obstacle {
                 for k in 0..4 {
-                    self.noise[k] = 0.85 * self.noise[k] + 0.5 * self.rng.normal() * noise_scale(spec.target_type, k);
+                    self.noise[k] = 0.85 * self.noise[k]
+                        + 0.5 * self.rng.normal() * noise_scale(spec.target_type, k);
                 }
             }
-            let noise = if mode == ExpertMode::Perturbed && !near_obstacle { self.noise } else { [0.0; 4] };
+            let noise = if mode == ExpertMode::Perturbed && !near_obstacle {
+                self.noise
+            } else {
+                [0.0; 4]
+            };
             step += repulsion + Vec3::new(noise[0], noise[1], noise[2]);
             let next = p.position() + step;
             let face = (centre.y - next.y).atan2(centre.x - next.x);
-            let mut d = limits.clamp_step([step.x, step.y, step.z, wrap_angle(face - p.yaw) + noise[3]]);
+            let mut d =
+                limits.clamp_step([step.x, step.y, step.z, wrap_angle(face - p.yaw) + noise[3]]);
             if mode == ExpertMode::Expert {
                 d = quantise(d, &mut residual, q, limits);
             }
-            if p.z + d[2] < limits.min_altitude {
-                d[2] = (limits.min_altitude - p.z).min(limits.max_vertical);
+            let floor = limits.min_altitude.max(traffic_floor(
+                &near,
+                p.position() + Vec3::new(d[0], d[1], 0.0),
+                time,
+                limits.radius,
+            ));
+            if p.z + d[2] < floor {
+                d[2] = (floor - p.z).min(limits.max_vertical);
             }
             let safe = safe_step(town, p.position(), Vec3::new(d[0], d[1], d[2]), limits);
-            p = Pose4::new(p.x + safe.x, p.y + safe.y, p.z + safe.z, wrap_angle(p.yaw + d[3]));
+            p = Pose4::new(
+                p.x + safe.x,
+                p.y + safe.y,
+                p.z + safe.z,
+                wrap_angle(p.yaw + d[3]),
+            );
             *out = uav.relative(&p);
             if i + 1 == config.ticks_per_step {
                 self.residual = residual;
@@ -120,10 +156,17 @@ impl Expert {
         chunk
     }
 
-    /// The anchor for a target centre: the sampled offset in the smoothed heading frame, pulled
-    /// in along the line of sight where a building or tree would hide the target.
+    /// The anchor offset (metres, target heading frame) including the viewpoint shift.
+    fn offset(&self, spec: &EpisodeSpec) -> Vec3 {
+        spec.offset.metres_in_target_frame() + self.shift
+    }
+
+    /// The anchor for a target centre: the offset in the smoothed heading frame, kept where the
+    /// camera sees the target (no steeper than [`MAX_DEPRESSION_DEG`] below the horizon) and
+    /// pulled in along the line of sight where a building or tree would hide it.
     fn anchor(&self, town: &Town, centre: Vec3, spec: &EpisodeSpec, min_altitude: f32) -> Vec3 {
-        let mut a = spec.offset.anchor(centre, self.heading).position();
+        let frame = Pose4::new(centre.x, centre.y, centre.z, self.heading);
+        let mut a = frame.body_to_world(limit_depression(self.offset(spec)));
         a.z = a.z.max(min_altitude + 0.2);
         let ray = a - centre;
         let len = ray.length().max(1e-3);
@@ -136,6 +179,76 @@ impl Expert {
     }
 }
 
+/// The steepest look-down angle the expert allows (the camera sees down to about 76 deg).
+pub const MAX_DEPRESSION_DEG: f32 = 60.0;
+
+/// Moves an offset outward horizontally until the target is at most [`MAX_DEPRESSION_DEG`]
+/// below the horizon.
+fn limit_depression(o: Vec3) -> Vec3 {
+    let h = (o.x * o.x + o.y * o.y).sqrt();
+    let need = o.z.max(0.0) / MAX_DEPRESSION_DEG.to_radians().tan();
+    if h >= need {
+        return o;
+    }
+    let (dx, dy) = if h > 1e-3 {
+        (o.x / h, o.y / h)
+    } else {
+        (-1.0, 0.0)
+    };
+    Vec3::new(dx * need, dy * need, o.z)
+}
+
+impl Expert {
+    /// A shift of the anchor from which the target is in plain sight (static scene and other
+    /// actors), inside its distance category and in free space; small changes first.
+    fn find_viewpoint(
+        &self,
+        town: &Town,
+        actors: &[Actor],
+        target: usize,
+        spec: &EpisodeSpec,
+        limits: &crate::uav::UavLimits,
+    ) -> Option<Vec3> {
+        let t = &actors[target];
+        let base = spec.offset.metres_in_target_frame();
+        let d_max = spec.distance.max_distance(spec.target_type) * 0.9;
+        let frame = Pose4::new(t.pose.x, t.pose.y, t.pose.z, self.heading);
+        let candidates = [
+            self.shift,
+            Vec3::new(0.0, 0.0, 3.0),
+            Vec3::new(0.0, 3.0, 0.0),
+            Vec3::new(0.0, -3.0, 0.0),
+            Vec3::new(0.0, 0.0, -2.0),
+            base * -0.35,
+            base * -0.35 + Vec3::new(0.0, 0.0, 2.0),
+            Vec3::new(0.0, 3.0, 3.0),
+            Vec3::new(0.0, -3.0, 3.0),
+            Vec3::new(0.0, 0.0, 6.0),
+            Vec3::new(0.0, 6.0, 2.0),
+            Vec3::new(0.0, -6.0, 2.0),
+            base * -0.6,
+        ];
+        let top = t.pose.position() + Vec3::new(0.0, 0.0, t.half.z * 0.8);
+        candidates.into_iter().find(|shift| {
+            let o = limit_depression(base + *shift);
+            let p = frame.body_to_world(o);
+            if p.z < limits.min_altitude + 0.2
+                || o.length() > d_max
+                || town.scene.ball_overlaps(p, limits.radius + 0.5)
+            {
+                return false;
+            }
+            [t.pose.position(), top].iter().all(|q| {
+                let ray = *q - p;
+                town.scene.cast_ray(p, ray * 0.98, 1.0).is_none()
+                    && !actors.iter().enumerate().any(|(j, a)| {
+                        j != target && crate::visibility::actor_blocks(a, p, ray * 0.98)
+                    })
+            })
+        })
+    }
+}
+
 fn noise_scale(target: TargetType, axis: usize) -> f32 {
     let h = match target {
         TargetType::Vehicle => 0.25,
@@ -145,18 +258,33 @@ fn noise_scale(target: TargetType, axis: usize) -> f32 {
 }
 
 /// Rounds each tick's step to multiples of the quanta, carrying the rounding error forward.
-fn quantise(d: [f32; 4], residual: &mut [f32; 4], q: [f32; 3], limits: &crate::uav::UavLimits) -> [f32; 4] {
-    let want = [d[0] + residual[0], d[1] + residual[1], d[2] + residual[2], d[3] + residual[3]];
+fn quantise(
+    d: [f32; 4],
+    residual: &mut [f32; 4],
+    q: [f32; 3],
+    limits: &crate::uav::UavLimits,
+) -> [f32; 4] {
+    let want = [
+        d[0] + residual[0],
+        d[1] + residual[1],
+        d[2] + residual[2],
+        d[3] + residual[3],
+    ];
     let h = (want[0] * want[0] + want[1] * want[1]).sqrt();
     let max_h = (limits.max_horizontal / q[0]).floor();
     let n = (h / q[0]).round().min(max_h);
-    let (hx, hy) = if h > 1e-6 { (want[0] / h * n * q[0], want[1] / h * n * q[0]) } else { (0.0, 0.0) };
+    let (hx, hy) = if h > 1e-6 {
+        (want[0] / h * n * q[0], want[1] / h * n * q[0])
+    } else {
+        (0.0, 0.0)
+    };
     let z = (want[2] / q[1]).round().clamp(-1.0, 1.0) * q[1];
     let yaw = (want[3] / q[2]).round().clamp(-1.0, 1.0) * q[2];
     let out = [hx, hy, z, yaw];
     for k in 0..4 {
         // Bound the residual so that a long blocked stretch cannot wind it up.
-        residual[k] = (want[k] - out[k]).clamp(-2.0 * limits.max_horizontal, 2.0 * limits.max_horizontal);
+        residual[k] =
+            (want[k] - out[k]).clamp(-2.0 * limits.max_horizontal, 2.0 * limits.max_horizontal);
     }
     out
 }
@@ -176,12 +304,20 @@ fn apf(town: &Town, near: &[&Actor], p: Vec3, time: f32, radius: f32) -> (Vec3, 
         }
     }
     for a in near {
-        let margin = if a.is_vehicle() { MARGIN_VEHICLE } else { MARGIN_PEDESTRIAN };
+        let margin = if a.is_vehicle() {
+            MARGIN_VEHICLE
+        } else {
+            MARGIN_PEDESTRIAN
+        };
         for lead in [0.0, ACTOR_LOOKAHEAD] {
             let c = a.pose.position() + a.velocity * (time + lead);
             let moved = Pose4::new(c.x, c.y, c.z, a.pose.yaw);
             let b = moved.world_to_body(p);
-            let clamped = Vec3::new(b.x.clamp(-a.half.x, a.half.x), b.y.clamp(-a.half.y, a.half.y), b.z.clamp(-a.half.z, a.half.z));
+            let clamped = Vec3::new(
+                b.x.clamp(-a.half.x, a.half.x),
+                b.y.clamp(-a.half.y, a.half.y),
+                b.z.clamp(-a.half.z, a.half.z),
+            );
             let local = b - clamped;
             let d = local.length();
             if d - radius > margin + APF_INFLUENCE {
@@ -190,7 +326,11 @@ fn apf(town: &Town, near: &[&Actor], p: Vec3, time: f32, radius: f32) -> (Vec3, 
             close = true;
             let away = moved.body_to_world(local) - moved.position();
             // Flying over traffic is the natural way round it.
-            let dir = if d > 1e-4 { (away / d + Vec3::new(0.0, 0.0, 1.0)).normalize() } else { Vec3::new(0.0, 0.0, 1.0) };
+            let dir = if d > 1e-4 {
+                (away / d + Vec3::new(0.0, 0.0, 1.0)).normalize()
+            } else {
+                Vec3::new(0.0, 0.0, 1.0)
+            };
             force += dir * push(d - radius, margin);
         }
     }
@@ -199,6 +339,28 @@ fn apf(town: &Town, near: &[&Actor], p: Vec3, time: f32, radius: f32) -> (Vec3, 
         force *= APF_MAX_REPULSION / m;
     }
     (force, close)
+}
+
+/// The lowest safe altitude over the actors whose inflated footprint covers `p` now or a moment
+/// ahead: the UAV passes over traffic rather than through it.
+fn traffic_floor(near: &[&Actor], p: Vec3, time: f32, radius: f32) -> f32 {
+    let mut floor = f32::NEG_INFINITY;
+    for a in near {
+        let margin = if a.is_vehicle() {
+            MARGIN_VEHICLE
+        } else {
+            MARGIN_PEDESTRIAN
+        };
+        let reach = radius + margin;
+        for lead in [0.0, ACTOR_LOOKAHEAD * 0.5, ACTOR_LOOKAHEAD] {
+            let c = a.pose.position() + a.velocity * (time + lead);
+            let b = Pose4::new(c.x, c.y, c.z, a.pose.yaw).world_to_body(p);
+            if b.x.abs() <= a.half.x + reach && b.y.abs() <= a.half.y + reach {
+                floor = floor.max(c.z + a.half.z + reach);
+            }
+        }
+    }
+    floor
 }
 
 /// Repulsion magnitude at `clearance` metres for an obstacle with `margin`.
@@ -216,6 +378,33 @@ fn push(clearance: f32, margin: f32) -> f32 {
 /// and never below the minimum altitude.
 fn safe_step(town: &Town, from: Vec3, motion: Vec3, limits: &crate::uav::UavLimits) -> Vec3 {
     let mut m = within_limits(slide(town, from, motion, limits.radius), limits);
+    let wanted = motion.length();
+    if wanted > 0.05 && m.length() < 0.3 * wanted {
+        // Head-on into a surface sliding gives nothing: detour round it, the way that keeps
+        // most of the intended progress.
+        let (s, c) = (
+            std::f32::consts::FRAC_PI_4.sin(),
+            std::f32::consts::FRAC_PI_4.cos(),
+        );
+        let turn = |k: f32| {
+            Vec3::new(
+                motion.x * c - motion.y * s * k,
+                motion.x * s * k + motion.y * c,
+                motion.z,
+            )
+        };
+        let side = |k: f32| Vec3::new(-motion.y * k, motion.x * k, motion.z);
+        let up = Vec3::new(0.0, 0.0, limits.max_vertical);
+        for alt in [turn(1.0), turn(-1.0), side(1.0), side(-1.0), up] {
+            let cand = within_limits(slide(town, from, alt, limits.radius), limits);
+            if cand.dot(motion) > m.dot(motion) + 1e-4
+                || (m.length() < 1e-3 && cand.length() > 0.05)
+            {
+                m = cand;
+                break;
+            }
+        }
+    }
     if from.z + m.z < limits.min_altitude {
         m.z = (limits.min_altitude - from.z).min(limits.max_vertical);
         if let Some(hit) = town.scene.cast_ball_separating(from, limits.radius, m) {
@@ -301,7 +490,10 @@ mod tests {
                 sum[k] += d[k];
             }
         }
-        assert!((sum[0] - 3.7).abs() < 0.15 && (sum[2] - 5.0).abs() < 0.4, "{sum:?}");
+        assert!(
+            (sum[0] - 3.7).abs() < 0.15 && (sum[2] - 5.0).abs() < 0.4,
+            "{sum:?}"
+        );
     }
 
     #[test]

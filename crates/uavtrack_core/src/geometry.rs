@@ -96,7 +96,11 @@ impl Rotation3 {
     }
 
     pub fn apply(&self, v: Vec3) -> Vec3 {
-        Vec3::new(self.rows[0].dot(v), self.rows[1].dot(v), self.rows[2].dot(v))
+        Vec3::new(
+            self.rows[0].dot(v),
+            self.rows[1].dot(v),
+            self.rows[2].dot(v),
+        )
     }
 
     /// The transpose applied to `v` (camera-to-world for a world-to-camera rotation).
@@ -153,7 +157,9 @@ impl CameraModel {
     }
 
     pub fn vfov_deg(&self) -> f32 {
-        2.0 * (self.height as f32 * 0.5 / self.focal()).atan().to_degrees()
+        2.0 * (self.height as f32 * 0.5 / self.focal())
+            .atan()
+            .to_degrees()
     }
 
     /// Scale from native pixels to the policy frame (by the larger side).
@@ -248,7 +254,11 @@ mod tests {
     #[test]
     fn compose_relative_round_trip() {
         let a = Pose4::new(3.0, -2.0, 10.0, 0.7);
-        for d in [[1.0, 2.0, -0.5, 0.3], [-4.0, 0.0, 1.0, -3.0], [0.0, 0.0, 0.0, 0.0]] {
+        for d in [
+            [1.0, 2.0, -0.5, 0.3],
+            [-4.0, 0.0, 1.0, -3.0],
+            [0.0, 0.0, 0.0, 0.0],
+        ] {
             let b = a.compose(d);
             let r = a.relative(&b);
             for k in 0..4 {
@@ -273,7 +283,11 @@ mod tests {
             let a = wrap_angle(k as f32 * 0.77);
             assert!(a > -std::f32::consts::PI - 1e-6 && a <= std::f32::consts::PI + 1e-6);
         }
-        assert!(close(wrap_angle(3.0 * std::f32::consts::PI), std::f32::consts::PI, 1e-5));
+        assert!(close(
+            wrap_angle(3.0 * std::f32::consts::PI),
+            std::f32::consts::PI,
+            1e-5
+        ));
     }
 
     #[test]
@@ -320,7 +334,9 @@ mod tests {
         let beyond = cp.camera_to_world(Vec3::new(half.tan() * 10.0 + 0.5, 0.0, 10.0));
         assert!(!cam.in_image(cam.project_camera(cp.world_to_camera(beyond)).unwrap()));
         // Left of the UAV (world +y at yaw 0) appears on the left of the image.
-        let left = cam.project_camera(cp.world_to_camera(Vec3::new(10.0, 3.0, 9.0))).unwrap();
+        let left = cam
+            .project_camera(cp.world_to_camera(Vec3::new(10.0, 3.0, 9.0)))
+            .unwrap();
         assert!(left.0 < 400.0);
     }
 

@@ -24,7 +24,11 @@ impl BuiltinPolicy {
             "expert" => Ok(Self::Expert),
             "perturbed" => Ok(Self::Perturbed),
             "hover" => Ok(Self::Hover),
-            _ => Err(invalid("policy", format!("{name:?}"), "one of \"expert\", \"perturbed\", \"hover\"")),
+            _ => Err(invalid(
+                "policy",
+                format!("{name:?}"),
+                "one of \"expert\", \"perturbed\", \"hover\"",
+            )),
         }
     }
 
@@ -38,7 +42,11 @@ impl BuiltinPolicy {
 }
 
 /// Runs one episode to its end.
-pub fn run_episode(spec: &EpisodeSpec, policy: BuiltinPolicy, config: &WorldConfig) -> Result<EpisodeResult> {
+pub fn run_episode(
+    spec: &EpisodeSpec,
+    policy: BuiltinPolicy,
+    config: &WorldConfig,
+) -> Result<EpisodeResult> {
     let mut world = World::new(spec.clone(), *config)?;
     while !world.done() {
         let chunk = policy.act(&mut world);
@@ -56,8 +64,18 @@ pub fn pool(threads: usize) -> Result<rayon::ThreadPool> {
 }
 
 /// Runs many episodes in parallel; results come back in the order of `specs`.
-pub fn run_episodes(specs: &[EpisodeSpec], policy: BuiltinPolicy, config: &WorldConfig, threads: usize) -> Result<Vec<EpisodeResult>> {
-    pool(threads)?.install(|| specs.par_iter().map(|s| run_episode(s, policy, config)).collect())
+pub fn run_episodes(
+    specs: &[EpisodeSpec],
+    policy: BuiltinPolicy,
+    config: &WorldConfig,
+    threads: usize,
+) -> Result<Vec<EpisodeResult>> {
+    pool(threads)?.install(|| {
+        specs
+            .par_iter()
+            .map(|s| run_episode(s, policy, config))
+            .collect()
+    })
 }
 
 /// N worlds stepped together; each keeps its own episode.
@@ -72,7 +90,12 @@ impl VecWorld {
             return Err(invalid("specs", 0, "at least one episode spec"));
         }
         let pool = pool(threads)?;
-        let worlds = pool.install(|| specs.into_par_iter().map(|s| World::new(s, config)).collect::<Result<Vec<_>>>())?;
+        let worlds = pool.install(|| {
+            specs
+                .into_par_iter()
+                .map(|s| World::new(s, config))
+                .collect::<Result<Vec<_>>>()
+        })?;
         Ok(Self { worlds, pool })
     }
 
@@ -87,7 +110,11 @@ impl VecWorld {
     /// Replaces world `i` with a new episode.
     pub fn reset(&mut self, i: usize, spec: EpisodeSpec) -> Result<&StepOutput> {
         let n = self.worlds.len();
-        let config = self.worlds.get(i).ok_or_else(|| invalid("index", i, &format!("an index in [0, {n})")))?.config;
+        let config = self
+            .worlds
+            .get(i)
+            .ok_or_else(|| invalid("index", i, &format!("an index in [0, {n})")))?
+            .config;
         self.worlds[i] = World::new(spec, config)?;
         Ok(self.worlds[i].last())
     }
@@ -132,6 +159,11 @@ impl VecWorld {
     /// The expert's chunks for every world (in parallel).
     pub fn expert_chunks(&mut self, mode: ExpertMode) -> Vec<Chunk> {
         let worlds = &mut self.worlds;
-        self.pool.install(|| worlds.par_iter_mut().map(|w| w.expert_chunk(mode)).collect())
+        self.pool.install(|| {
+            worlds
+                .par_iter_mut()
+                .map(|w| w.expert_chunk(mode))
+                .collect()
+        })
     }
 }

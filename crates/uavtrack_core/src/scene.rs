@@ -57,11 +57,15 @@ impl StaticScene {
     pub fn build(buildings: &[Building], obstacles: &[Obstacle], bounds: [f32; 4]) -> Self {
         let mut colliders = ColliderSet::new();
         let mut handles: Vec<ColliderHandle> = Vec::new();
-        let mut add = |builder: ColliderBuilder, kind: StaticKind, handles: &mut Vec<ColliderHandle>| {
-            handles.push(colliders.insert(builder.user_data(kind.code()).build()));
-        };
+        let mut add =
+            |builder: ColliderBuilder, kind: StaticKind, handles: &mut Vec<ColliderHandle>| {
+                handles.push(colliders.insert(builder.user_data(kind.code()).build()));
+            };
         let (cx, cy) = ((bounds[0] + bounds[2]) * 0.5, (bounds[1] + bounds[3]) * 0.5);
-        let (hx, hy) = ((bounds[2] - bounds[0]) * 0.5 + 200.0, (bounds[3] - bounds[1]) * 0.5 + 200.0);
+        let (hx, hy) = (
+            (bounds[2] - bounds[0]) * 0.5 + 200.0,
+            (bounds[3] - bounds[1]) * 0.5 + 200.0,
+        );
         add(
             ColliderBuilder::cuboid(hx, hy, 1.0).translation(Vec3::new(cx, cy, -1.0)),
             StaticKind::Ground,
@@ -69,8 +73,11 @@ impl StaticScene {
         );
         for b in buildings {
             add(
-                ColliderBuilder::cuboid(b.half[0], b.half[1], b.half[2])
-                    .translation(Vec3::new(b.center[0], b.center[1], b.center[2])),
+                ColliderBuilder::cuboid(b.half[0], b.half[1], b.half[2]).translation(Vec3::new(
+                    b.center[0],
+                    b.center[1],
+                    b.center[2],
+                )),
                 StaticKind::Building,
                 &mut handles,
             );
@@ -82,14 +89,21 @@ impl StaticScene {
                 ObstacleKind::Tree => StaticKind::Tree,
             };
             add(
-                ColliderBuilder::cuboid(o.radius, o.radius, trunk_h * 0.5)
-                    .translation(Vec3::new(o.position[0], o.position[1], trunk_h * 0.5)),
+                ColliderBuilder::cuboid(o.radius, o.radius, trunk_h * 0.5).translation(Vec3::new(
+                    o.position[0],
+                    o.position[1],
+                    trunk_h * 0.5,
+                )),
                 kind,
                 &mut handles,
             );
             if o.kind == ObstacleKind::Tree {
                 add(
-                    ColliderBuilder::ball(o.canopy).translation(Vec3::new(o.position[0], o.position[1], o.canopy_center())),
+                    ColliderBuilder::ball(o.canopy).translation(Vec3::new(
+                        o.position[0],
+                        o.position[1],
+                        o.canopy_center(),
+                    )),
                     kind,
                     &mut handles,
                 );
@@ -98,17 +112,35 @@ impl StaticScene {
         let bodies = RigidBodySet::new();
         let mut broad_phase = BroadPhaseBvh::new();
         let mut events = Vec::new();
-        broad_phase.update(&IntegrationParameters::default(), &colliders, &bodies, &handles, &[], &mut events);
-        Self { bodies, colliders, broad_phase }
+        broad_phase.update(
+            &IntegrationParameters::default(),
+            &colliders,
+            &bodies,
+            &handles,
+            &[],
+            &mut events,
+        );
+        Self {
+            bodies,
+            colliders,
+            broad_phase,
+        }
     }
 
     fn pipeline(&self) -> QueryPipeline<'_> {
-        self.broad_phase
-            .as_query_pipeline(&DefaultQueryDispatcher, &self.bodies, &self.colliders, QueryFilter::default())
+        self.broad_phase.as_query_pipeline(
+            &DefaultQueryDispatcher,
+            &self.bodies,
+            &self.colliders,
+            QueryFilter::default(),
+        )
     }
 
     fn kind_of(&self, h: ColliderHandle) -> StaticKind {
-        self.colliders.get(h).map(|c| StaticKind::from_code(c.user_data)).unwrap_or(StaticKind::Ground)
+        self.colliders
+            .get(h)
+            .map(|c| StaticKind::from_code(c.user_data))
+            .unwrap_or(StaticKind::Ground)
     }
 
     pub fn collider_count(&self) -> usize {
@@ -120,7 +152,11 @@ impl StaticScene {
         let ray = Ray::new(origin, dir);
         self.pipeline()
             .cast_ray_and_get_normal(&ray, max_toi, true)
-            .map(|(h, hit)| StaticHit { toi: hit.time_of_impact, kind: self.kind_of(h), normal: hit.normal })
+            .map(|(h, hit)| StaticHit {
+                toi: hit.time_of_impact,
+                kind: self.kind_of(h),
+                normal: hit.normal,
+            })
     }
 
     /// Whether the segment from `a` to `b` is free of static geometry.
@@ -139,7 +175,13 @@ impl StaticScene {
         self.sweep(pos, radius, motion, false)
     }
 
-    fn sweep(&self, pos: Vec3, radius: f32, motion: Vec3, stop_at_penetration: bool) -> Option<StaticHit> {
+    fn sweep(
+        &self,
+        pos: Vec3,
+        radius: f32,
+        motion: Vec3,
+        stop_at_penetration: bool,
+    ) -> Option<StaticHit> {
         let ball = Ball::new(radius);
         let opts = ShapeCastOptions {
             max_time_of_impact: 1.0,
@@ -149,7 +191,11 @@ impl StaticScene {
         };
         self.pipeline()
             .cast_shape(&Pose::from_translation(pos), motion, &ball, opts)
-            .map(|(h, hit)| StaticHit { toi: hit.time_of_impact, kind: self.kind_of(h), normal: hit.normal1 })
+            .map(|(h, hit)| StaticHit {
+                toi: hit.time_of_impact,
+                kind: self.kind_of(h),
+                normal: hit.normal1,
+            })
     }
 
     /// Whether a ball at `pos` overlaps any static collider.
@@ -173,23 +219,33 @@ mod tests {
     use super::*;
 
     fn one_building() -> StaticScene {
-        let b = Building { center: [20.0, 0.0, 10.0], half: [5.0, 5.0, 10.0], color: [0, 0, 0] };
+        let b = Building {
+            center: [20.0, 0.0, 10.0],
+            half: [5.0, 5.0, 10.0],
+            color: [0, 0, 0],
+        };
         StaticScene::build(&[b], &[], [-100.0, -100.0, 100.0, 100.0])
     }
 
     #[test]
     fn ray_hits_building_face() {
         let s = one_building();
-        let hit = s.cast_ray(Vec3::new(0.0, 0.0, 5.0), Vec3::new(1.0, 0.0, 0.0), 100.0).unwrap();
+        let hit = s
+            .cast_ray(Vec3::new(0.0, 0.0, 5.0), Vec3::new(1.0, 0.0, 0.0), 100.0)
+            .unwrap();
         assert!((hit.toi - 15.0).abs() < 1e-3);
         assert_eq!(hit.kind, StaticKind::Building);
-        assert!(s.cast_ray(Vec3::new(0.0, 0.0, 25.0), Vec3::new(1.0, 0.0, 0.0), 100.0).is_none());
+        assert!(s
+            .cast_ray(Vec3::new(0.0, 0.0, 25.0), Vec3::new(1.0, 0.0, 0.0), 100.0)
+            .is_none());
     }
 
     #[test]
     fn ground_is_solid() {
         let s = one_building();
-        let hit = s.cast_ray(Vec3::new(0.0, 0.0, 5.0), Vec3::new(0.0, 0.0, -1.0), 100.0).unwrap();
+        let hit = s
+            .cast_ray(Vec3::new(0.0, 0.0, 5.0), Vec3::new(0.0, 0.0, -1.0), 100.0)
+            .unwrap();
         assert!((hit.toi - 5.0).abs() < 1e-3);
         assert_eq!(hit.kind, StaticKind::Ground);
     }
@@ -197,7 +253,9 @@ mod tests {
     #[test]
     fn ball_sweep_stops_at_the_wall() {
         let s = one_building();
-        let hit = s.cast_ball(Vec3::new(0.0, 0.0, 5.0), 0.5, Vec3::new(20.0, 0.0, 0.0)).unwrap();
+        let hit = s
+            .cast_ball(Vec3::new(0.0, 0.0, 5.0), 0.5, Vec3::new(20.0, 0.0, 0.0))
+            .unwrap();
         assert!((hit.toi * 20.0 - 14.5).abs() < 1e-2, "{}", hit.toi);
         assert!(s.ball_overlaps(Vec3::new(15.2, 0.0, 5.0), 0.5));
         assert!(!s.ball_overlaps(Vec3::new(13.0, 0.0, 5.0), 0.5));

@@ -58,7 +58,11 @@ pub struct ScoringConfig {
 
 impl Default for ScoringConfig {
     fn default() -> Self {
-        Self { tolerance: 15, horizon: 500, d_min: 0.0 }
+        Self {
+            tolerance: 15,
+            horizon: 500,
+            d_min: 0.0,
+        }
     }
 }
 
@@ -142,10 +146,18 @@ impl EpisodeScorer {
     }
 
     /// Records one step; a collision ends the episode at once.
-    pub fn record(&mut self, valid_control: bool, in_fov: bool, visible_fraction: f32, distance: f32, collided: bool) -> StepScore {
+    pub fn record(
+        &mut self,
+        valid_control: bool,
+        in_fov: bool,
+        visible_fraction: f32,
+        distance: f32,
+        collided: bool,
+    ) -> StepScore {
         debug_assert!(!self.done());
         self.steps += 1;
-        let in_range = distance.is_finite() && distance >= self.config.d_min && distance <= self.d_max;
+        let in_range =
+            distance.is_finite() && distance >= self.config.d_min && distance <= self.d_max;
         let tracked = !collided && valid_control && in_fov && visible_fraction > 0.0 && in_range;
         if !valid_control {
             self.invalid_controls += 1;
@@ -218,7 +230,10 @@ pub fn aggregate<'a>(results: impl IntoIterator<Item = &'a EpisodeResult>) -> Ag
 }
 
 /// Aggregates grouped by a key (town, target type, distance category, or any combination).
-pub fn aggregate_by<K: Ord>(results: &[EpisodeResult], key: impl Fn(&EpisodeResult) -> K) -> BTreeMap<K, Aggregate> {
+pub fn aggregate_by<K: Ord>(
+    results: &[EpisodeResult],
+    key: impl Fn(&EpisodeResult) -> K,
+) -> BTreeMap<K, Aggregate> {
     let mut groups: BTreeMap<K, Vec<&EpisodeResult>> = BTreeMap::new();
     for r in results {
         groups.entry(key(r)).or_default().push(r);
@@ -242,7 +257,10 @@ mod tests {
     }
 
     fn cfg(horizon: u32) -> ScoringConfig {
-        ScoringConfig { horizon, ..Default::default() }
+        ScoringConfig {
+            horizon,
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -301,7 +319,13 @@ mod tests {
 
     #[test]
     fn each_condition_is_needed() {
-        let mut s = EpisodeScorer::new(ScoringConfig { d_min: 2.0, ..cfg(100) }, 25.0);
+        let mut s = EpisodeScorer::new(
+            ScoringConfig {
+                d_min: 2.0,
+                ..cfg(100)
+            },
+            25.0,
+        );
         assert!(s.record(true, true, 0.2, 10.0, false).tracked);
         assert!(!s.record(false, true, 1.0, 10.0, false).tracked); // invalid control
         assert!(!s.record(true, false, 1.0, 10.0, false).tracked); // out of view
@@ -317,8 +341,14 @@ mod tests {
     fn distance_categories_match_the_paper() {
         use DistanceCategory::*;
         use TargetType::*;
-        let v: Vec<f32> = DistanceCategory::ALL.iter().map(|c| c.max_distance(Vehicle)).collect();
-        let p: Vec<f32> = DistanceCategory::ALL.iter().map(|c| c.max_distance(Pedestrian)).collect();
+        let v: Vec<f32> = DistanceCategory::ALL
+            .iter()
+            .map(|c| c.max_distance(Vehicle))
+            .collect();
+        let p: Vec<f32> = DistanceCategory::ALL
+            .iter()
+            .map(|c| c.max_distance(Pedestrian))
+            .collect();
         assert_eq!(v, vec![25.0, 35.0, 40.0]);
         assert_eq!(p, vec![10.0, 15.0, 20.0]);
         assert_eq!(Far.instruction_word(), "long");
@@ -336,11 +366,20 @@ mod tests {
             steps: 500,
             tracked_steps: tracked,
             success,
-            termination: if success { Termination::Success } else { Termination::Lost },
+            termination: if success {
+                Termination::Success
+            } else {
+                Termination::Lost
+            },
             collision: false,
             invalid_controls: 0,
         };
-        let rs = vec![mk("A", 500, true), mk("A", 100, false), mk("B", 300, true), mk("B", 0, false)];
+        let rs = vec![
+            mk("A", 500, true),
+            mk("A", 100, false),
+            mk("B", 300, true),
+            mk("B", 0, false),
+        ];
         let all = aggregate(&rs);
         assert_eq!(all.episodes, 4);
         assert!((all.sr - 0.5).abs() < 1e-12);
@@ -352,8 +391,18 @@ mod tests {
     }
 
     fn config_errors() -> bool {
-        ScoringConfig { tolerance: 0, ..Default::default() }.validate().is_err()
-            && ScoringConfig { d_min: f32::NAN, ..Default::default() }.validate().is_err()
+        ScoringConfig {
+            tolerance: 0,
+            ..Default::default()
+        }
+        .validate()
+        .is_err()
+            && ScoringConfig {
+                d_min: f32::NAN,
+                ..Default::default()
+            }
+            .validate()
+            .is_err()
             && ScoringConfig::default().validate().is_ok()
     }
 }

@@ -111,21 +111,101 @@ pub fn town_style(name: &str) -> Result<TownStyle> {
     };
     Ok(match name {
         // Small grid town with low houses.
-        "Town01" => s((5, 4), (70.0, 90.0), (70.0, 90.0), (Local, Local, Local), 2.5, (5.0, 14.0, 1.5), 0.8, Some(22.0), 0),
+        "Town01" => s(
+            (5, 4),
+            (70.0, 90.0),
+            (70.0, 90.0),
+            (Local, Local, Local),
+            2.5,
+            (5.0, 14.0, 1.5),
+            0.8,
+            Some(22.0),
+            0,
+        ),
         // The smallest: tight blocks, narrow streets.
-        "Town02" => s((4, 4), (50.0, 65.0), (50.0, 65.0), (Local, Local, Local), 2.0, (4.0, 11.0, 1.2), 0.85, Some(20.0), 0),
+        "Town02" => s(
+            (4, 4),
+            (50.0, 65.0),
+            (50.0, 65.0),
+            (Local, Local, Local),
+            2.0,
+            (4.0, 11.0, 1.2),
+            0.85,
+            Some(20.0),
+            0,
+        ),
         // Large dense downtown with arterials and towers.
-        "Town03" => s((5, 5), (65.0, 90.0), (65.0, 90.0), (Local, Arterial, Arterial), 3.0, (8.0, 50.0, 2.2), 0.9, Some(26.0), 0),
+        "Town03" => s(
+            (5, 5),
+            (65.0, 90.0),
+            (65.0, 90.0),
+            (Local, Arterial, Arterial),
+            3.0,
+            (8.0, 50.0, 2.2),
+            0.9,
+            Some(26.0),
+            0,
+        ),
         // A small town inside a highway loop.
-        "Town04" => s((4, 4), (85.0, 110.0), (85.0, 110.0), (Local, Local, Highway), 2.5, (5.0, 20.0, 1.6), 0.6, Some(24.0), 20),
+        "Town04" => s(
+            (4, 4),
+            (85.0, 110.0),
+            (85.0, 110.0),
+            (Local, Local, Highway),
+            2.5,
+            (5.0, 20.0, 1.6),
+            0.6,
+            Some(24.0),
+            20,
+        ),
         // Multi-lane avenues everywhere.
-        "Town05" => s((5, 5), (70.0, 90.0), (70.0, 90.0), (Arterial, Arterial, Arterial), 3.0, (10.0, 35.0, 1.5), 0.85, Some(24.0), 0),
+        "Town05" => s(
+            (5, 5),
+            (70.0, 90.0),
+            (70.0, 90.0),
+            (Arterial, Arterial, Arterial),
+            3.0,
+            (10.0, 35.0, 1.5),
+            0.85,
+            Some(24.0),
+            0,
+        ),
         // Long straight highways with sparse development.
-        "Town06" => s((4, 3), (140.0, 190.0), (90.0, 120.0), (Arterial, Arterial, Highway), 2.5, (5.0, 15.0, 1.3), 0.4, Some(30.0), 30),
+        "Town06" => s(
+            (4, 3),
+            (140.0, 190.0),
+            (90.0, 120.0),
+            (Arterial, Arterial, Highway),
+            2.5,
+            (5.0, 15.0, 1.3),
+            0.4,
+            Some(30.0),
+            30,
+        ),
         // Rural village: narrow irregular roads, barns, many trees.
-        "Town07" => s((5, 5), (40.0, 110.0), (40.0, 110.0), (Rural, Rural, Rural), 2.0, (3.0, 9.0, 1.0), 0.3, Some(12.0), 120),
+        "Town07" => s(
+            (5, 5),
+            (40.0, 110.0),
+            (40.0, 110.0),
+            (Rural, Rural, Rural),
+            2.0,
+            (3.0, 9.0, 1.0),
+            0.3,
+            Some(12.0),
+            120,
+        ),
         // Dense modern downtown, wide sidewalks, tall buildings.
-        "Town10HD" => s((4, 4), (60.0, 80.0), (60.0, 80.0), (Arterial, Arterial, Arterial), 4.0, (15.0, 70.0, 2.0), 0.95, Some(18.0), 0),
+        "Town10HD" => s(
+            (4, 4),
+            (60.0, 80.0),
+            (60.0, 80.0),
+            (Arterial, Arterial, Arterial),
+            4.0,
+            (15.0, 70.0, 2.0),
+            0.95,
+            Some(18.0),
+            0,
+        ),
         _ => {
             return Err(CoreError::UnknownTown {
                 name: name.to_string(),
@@ -204,7 +284,13 @@ impl Obstacle {
 fn tree(rng: &mut Rng, position: [f32; 2], canopy: (f32, f32), radius: f32) -> Obstacle {
     let canopy = rng.range(canopy.0, canopy.1);
     let trunk = rng.range(2.6, 4.0);
-    Obstacle { kind: ObstacleKind::Tree, position, height: trunk + 1.8 * canopy, radius, canopy }
+    Obstacle {
+        kind: ObstacleKind::Tree,
+        position,
+        height: trunk + 1.8 * canopy,
+        radius,
+        canopy,
+    }
 }
 
 /// A zebra crossing: a rectangle across a road arm next to an intersection.
@@ -330,9 +416,27 @@ impl Town {
         }
 
         let crossings = build_crossings(&nodes, &roads, &junction_half);
-        let walk = build_walk_graph(&nodes, nx, ny, &roads, &junction_half, &col_class, &row_class, &style);
+        let walk = build_walk_graph(
+            &nodes,
+            nx,
+            ny,
+            &roads,
+            &junction_half,
+            &col_class,
+            &row_class,
+            &style,
+        );
         let buildings = build_buildings(&mut rng, &xs, &ys, &col_class, &row_class, &style);
-        let obstacles = build_obstacles(&mut rng, &nodes, &roads, &junction_half, &buildings, &xs, &ys, &style);
+        let obstacles = build_obstacles(
+            &mut rng,
+            &nodes,
+            &roads,
+            &junction_half,
+            &buildings,
+            &xs,
+            &ys,
+            &style,
+        );
 
         let margin = 40.0;
         let bounds = [
@@ -420,7 +524,9 @@ impl Town {
     }
 
     pub fn total_lane_length(&self) -> f32 {
-        (0..self.lane_edges.len()).map(|e| self.edge_length(e)).sum()
+        (0..self.lane_edges.len())
+            .map(|e| self.edge_length(e))
+            .sum()
     }
 }
 
@@ -431,13 +537,23 @@ fn build_crossings(nodes: &[[f32; 2]], roads: &[Road], jh: &[[f32; 2]]) -> Vec<C
             let p = nodes[n];
             let q = nodes[other];
             let horizontal = (q[1] - p[1]).abs() < 1e-3;
-            let sign = if horizontal { (q[0] - p[0]).signum() } else { (q[1] - p[1]).signum() };
+            let sign = if horizontal {
+                (q[0] - p[0]).signum()
+            } else {
+                (q[1] - p[1]).signum()
+            };
             if horizontal {
                 let cx = p[0] + sign * (jh[n][0] + 1.5);
-                out.push(Crossing { center: [cx, p[1]], half: [1.5, road.half_width] });
+                out.push(Crossing {
+                    center: [cx, p[1]],
+                    half: [1.5, road.half_width],
+                });
             } else {
                 let cy = p[1] + sign * (jh[n][1] + 1.5);
-                out.push(Crossing { center: [p[0], cy], half: [road.half_width, 1.5] });
+                out.push(Crossing {
+                    center: [p[0], cy],
+                    half: [road.half_width, 1.5],
+                });
             }
         }
     }
@@ -460,7 +576,10 @@ fn build_walk_graph(
     let mut g = WalkGraph::default();
     for (k, p) in nodes.iter().enumerate() {
         for (sx, sy) in [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)] {
-            g.nodes.push([p[0] + sx * (jh[k][0] + sw * 0.5), p[1] + sy * (jh[k][1] + sw * 0.5)]);
+            g.nodes.push([
+                p[0] + sx * (jh[k][0] + sw * 0.5),
+                p[1] + sy * (jh[k][1] + sw * 0.5),
+            ]);
         }
     }
     g.adjacency = vec![Vec::new(); g.nodes.len()];
@@ -484,14 +603,14 @@ fn build_walk_graph(
     }
     // At each junction, per arm: a crossing where a walkable arm exists, a continuous
     // sidewalk where no arm exists, nothing across a highway.
-    for j in 0..ny {
-        for i in 0..nx {
+    for (j, row) in row_class.iter().enumerate() {
+        for (i, col) in col_class.iter().enumerate() {
             let n = j * nx + i;
             let arms = [
-                (i + 1 < nx, row_class[j], (0, 3)), // east arm, flanked by corners 0 and 3
-                (j + 1 < ny, col_class[i], (0, 1)), // north arm
-                (i > 0, row_class[j], (1, 2)),      // west arm
-                (j > 0, col_class[i], (2, 3)),      // south arm
+                (i + 1 < nx, *row, (0, 3)), // east arm, flanked by corners 0 and 3
+                (j + 1 < ny, *col, (0, 1)), // north arm
+                (i > 0, *row, (1, 2)),      // west arm
+                (j > 0, *col, (2, 3)),      // south arm
             ];
             for (exists, class, (qa, qb)) in arms {
                 if !exists || class.walkable() {
@@ -528,10 +647,12 @@ fn keep_largest_component(g: &mut WalkGraph) {
         }
         sizes.push(size);
     }
-    let best = (0..sizes.len()).max_by_key(|&i| (sizes[i], usize::MAX - i)).unwrap_or(0);
-    for k in 0..n {
-        if comp[k] != best {
-            g.adjacency[k].clear();
+    let best = (0..sizes.len())
+        .max_by_key(|&i| (sizes[i], usize::MAX - i))
+        .unwrap_or(0);
+    for (adjacency, c) in g.adjacency.iter_mut().zip(&comp) {
+        if *c != best {
+            adjacency.clear();
         }
     }
 }
@@ -544,10 +665,18 @@ fn build_buildings(
     row_class: &[RoadClass],
     style: &TownStyle,
 ) -> Vec<Building> {
-    let edge = |c: RoadClass| c.lanes_per_dir() as f32 * c.lane_width() + if c.walkable() { style.sidewalk } else { 2.0 };
+    let edge = |c: RoadClass| {
+        c.lanes_per_dir() as f32 * c.lane_width() + if c.walkable() { style.sidewalk } else { 2.0 }
+    };
     let palette: [[u8; 3]; 8] = [
-        [196, 180, 150], [170, 120, 95], [150, 150, 155], [210, 205, 190],
-        [120, 110, 100], [185, 160, 130], [95, 105, 120], [200, 190, 170],
+        [196, 180, 150],
+        [170, 120, 95],
+        [150, 150, 155],
+        [210, 205, 190],
+        [120, 110, 100],
+        [185, 160, 130],
+        [95, 105, 120],
+        [200, 190, 170],
     ];
     let mut out = Vec::new();
     for j in 0..ys.len() - 1 {
@@ -569,7 +698,11 @@ fn build_buildings(
             for ly in 0..nyl {
                 for lx in 0..nxl {
                     let perimeter = lx == 0 || ly == 0 || lx + 1 == nxl || ly + 1 == nyl;
-                    let p = if perimeter { style.building_density } else { style.building_density * 0.5 };
+                    let p = if perimeter {
+                        style.building_density
+                    } else {
+                        style.building_density * 0.5
+                    };
                     if !rng.chance(p) {
                         continue;
                     }
@@ -577,9 +710,14 @@ fn build_buildings(
                     let hw = (lw * 0.5 - gap).max(2.0);
                     let hh = (lh * 0.5 - gap).max(2.0);
                     let t = rng.f32().powf(style.height_skew);
-                    let height = style.building_height.0 + t * (style.building_height.1 - style.building_height.0);
+                    let height = style.building_height.0
+                        + t * (style.building_height.1 - style.building_height.0);
                     out.push(Building {
-                        center: [bx0 + lw * (lx as f32 + 0.5), by0 + lh * (ly as f32 + 0.5), height * 0.5],
+                        center: [
+                            bx0 + lw * (lx as f32 + 0.5),
+                            by0 + lh * (ly as f32 + 0.5),
+                            height * 0.5,
+                        ],
                         half: [hw, hh, height * 0.5],
                         color: *rng.pick(&palette),
                     });
@@ -623,7 +761,10 @@ fn build_obstacles(
             let side = if k % 2 == 0 { 1.0 } else { -1.0 };
             out.push(Obstacle {
                 kind: ObstacleKind::Pole,
-                position: [a[0] + dir[0] * s + normal[0] * curb * side, a[1] + dir[1] * s + normal[1] * curb * side],
+                position: [
+                    a[0] + dir[0] * s + normal[0] * curb * side,
+                    a[1] + dir[1] * s + normal[1] * curb * side,
+                ],
                 height: rng.range(6.0, 8.0),
                 radius: 0.12,
                 canopy: 0.0,
@@ -634,7 +775,10 @@ fn build_obstacles(
             for side in [1.0f32, -1.0] {
                 let mut s = clear_a + rng.range(2.0, spacing);
                 while s < len - clear_b {
-                    let position = [a[0] + dir[0] * s + normal[0] * offset * side, a[1] + dir[1] * s + normal[1] * offset * side];
+                    let position = [
+                        a[0] + dir[0] * s + normal[0] * offset * side,
+                        a[1] + dir[1] * s + normal[1] * offset * side,
+                    ];
                     out.push(tree(rng, position, (1.3, 2.2), 0.18));
                     s += spacing * rng.range(0.8, 1.3);
                 }
@@ -648,9 +792,13 @@ fn build_obstacles(
         tries += 1;
         let i = rng.below(xs.len() - 1);
         let j = rng.below(ys.len() - 1);
-        let p = [rng.range(xs[i] + 16.0, xs[i + 1] - 16.0), rng.range(ys[j] + 16.0, ys[j + 1] - 16.0)];
+        let p = [
+            rng.range(xs[i] + 16.0, xs[i + 1] - 16.0),
+            rng.range(ys[j] + 16.0, ys[j + 1] - 16.0),
+        ];
         let clear = buildings.iter().all(|bd| {
-            (p[0] - bd.center[0]).abs() > bd.half[0] + 4.0 || (p[1] - bd.center[1]).abs() > bd.half[1] + 4.0
+            (p[0] - bd.center[0]).abs() > bd.half[0] + 4.0
+                || (p[1] - bd.center[1]).abs() > bd.half[1] + 4.0
         });
         if clear {
             out.push(tree(rng, p, (1.8, 3.2), 0.25));
@@ -672,7 +820,11 @@ mod tests {
             assert_eq!(a.buildings.len(), b.buildings.len(), "{name}");
             assert_eq!(a.buildings[0].center, b.buildings[0].center);
             assert!(!a.lane_edges.is_empty() && !a.walk.nodes.is_empty());
-            assert!(a.buildings.len() > 5, "{name} has {} buildings", a.buildings.len());
+            assert!(
+                a.buildings.len() > 5,
+                "{name} has {} buildings",
+                a.buildings.len()
+            );
             for e in 0..a.lane_edges.len() {
                 assert!(a.edge_length(e) > 10.0, "{name} edge {e}");
             }
@@ -684,10 +836,18 @@ mod tests {
         let t10 = Town::generate("Town10HD").unwrap();
         let t07 = Town::generate("Town07").unwrap();
         let t04 = Town::generate("Town04").unwrap();
-        let mean_h = |t: &Town| t.buildings.iter().map(|b| b.half[2] * 2.0).sum::<f32>() / t.buildings.len() as f32;
+        let mean_h = |t: &Town| {
+            t.buildings.iter().map(|b| b.half[2] * 2.0).sum::<f32>() / t.buildings.len() as f32
+        };
         assert!(mean_h(&t10) > 2.0 * mean_h(&t07));
         assert!(t04.roads.iter().any(|r| r.class == RoadClass::Highway));
-        assert!(t07.obstacles.iter().filter(|o| o.kind == ObstacleKind::Tree).count() > 100);
+        assert!(
+            t07.obstacles
+                .iter()
+                .filter(|o| o.kind == ObstacleKind::Tree)
+                .count()
+                > 100
+        );
     }
 
     #[test]
@@ -701,7 +861,9 @@ mod tests {
         for name in ALL_TOWNS {
             let t = Town::generate(name).unwrap();
             let g = &t.walk;
-            let start = (0..g.nodes.len()).find(|&n| !g.adjacency[n].is_empty()).unwrap();
+            let start = (0..g.nodes.len())
+                .find(|&n| !g.adjacency[n].is_empty())
+                .unwrap();
             let mut seen = vec![false; g.nodes.len()];
             let mut stack = vec![start];
             seen[start] = true;
@@ -714,7 +876,9 @@ mod tests {
                 }
             }
             let reachable = seen.iter().filter(|s| **s).count();
-            let linked = (0..g.nodes.len()).filter(|&n| !g.adjacency[n].is_empty()).count();
+            let linked = (0..g.nodes.len())
+                .filter(|&n| !g.adjacency[n].is_empty())
+                .count();
             assert_eq!(reachable, linked, "{name}");
         }
     }
@@ -731,9 +895,15 @@ mod tests {
                     let (lo_x, hi_x) = (bd.center[0] - bd.half[0], bd.center[0] + bd.half[0]);
                     let (lo_y, hi_y) = (bd.center[1] - bd.half[1], bd.center[1] + bd.half[1]);
                     let overlaps = if (a[1] - b[1]).abs() < 1e-3 {
-                        hi_x > a[0].min(b[0]) && lo_x < a[0].max(b[0]) && hi_y > a[1] - clear && lo_y < a[1] + clear
+                        hi_x > a[0].min(b[0])
+                            && lo_x < a[0].max(b[0])
+                            && hi_y > a[1] - clear
+                            && lo_y < a[1] + clear
                     } else {
-                        hi_y > a[1].min(b[1]) && lo_y < a[1].max(b[1]) && hi_x > a[0] - clear && lo_x < a[0] + clear
+                        hi_y > a[1].min(b[1])
+                            && lo_y < a[1].max(b[1])
+                            && hi_x > a[0] - clear
+                            && lo_x < a[0] + clear
                     };
                     assert!(!overlaps, "{name}: building {bd:?} on road");
                 }

@@ -23,7 +23,13 @@ pub struct UavLimits {
 
 impl Default for UavLimits {
     fn default() -> Self {
-        Self { max_horizontal: 1.35, max_vertical: 0.35, max_yaw_deg: 3.5, min_altitude: 0.8, radius: 0.25 }
+        Self {
+            max_horizontal: 1.35,
+            max_vertical: 0.35,
+            max_yaw_deg: 3.5,
+            min_altitude: 0.8,
+            radius: 0.25,
+        }
     }
 }
 
@@ -31,9 +37,18 @@ impl UavLimits {
     /// Clamps a world-frame step (dx, dy, dz, dyaw) to the limits.
     pub fn clamp_step(&self, d: [f32; 4]) -> [f32; 4] {
         let h = (d[0] * d[0] + d[1] * d[1]).sqrt();
-        let k = if h > self.max_horizontal { self.max_horizontal / h } else { 1.0 };
+        let k = if h > self.max_horizontal {
+            self.max_horizontal / h
+        } else {
+            1.0
+        };
         let yaw = self.max_yaw_deg.to_radians();
-        [d[0] * k, d[1] * k, d[2].clamp(-self.max_vertical, self.max_vertical), d[3].clamp(-yaw, yaw)]
+        [
+            d[0] * k,
+            d[1] * k,
+            d[2].clamp(-self.max_vertical, self.max_vertical),
+            d[3].clamp(-yaw, yaw),
+        ]
     }
 }
 
@@ -75,17 +90,31 @@ pub struct Uav {
 
 impl Uav {
     pub fn new(pose: Pose4) -> Self {
-        Self { pose, state: [0.0; 4], collision: None }
+        Self {
+            pose,
+            state: [0.0; 4],
+            collision: None,
+        }
     }
 
     /// An actor that moved into the UAV this tick.
     pub fn hit_by_actor(&self, actors: &[Actor], radius: f32) -> Option<CollisionKind> {
         let p = self.pose.position();
-        actors.iter().find(|a| a.contains(p, radius)).map(actor_kind)
+        actors
+            .iter()
+            .find(|a| a.contains(p, radius))
+            .map(actor_kind)
     }
 
     /// Moves one control tick toward `desired`, clamped to the limits; stops at first contact.
-    pub fn tick(&mut self, desired: &Pose4, limits: &UavLimits, scene: &StaticScene, actors: &[Actor], dt: f32) {
+    pub fn tick(
+        &mut self,
+        desired: &Pose4,
+        limits: &UavLimits,
+        scene: &StaticScene,
+        actors: &[Actor],
+        dt: f32,
+    ) {
         let before = self.pose;
         let mut d = limits.clamp_step([
             desired.x - self.pose.x,
@@ -102,13 +131,16 @@ impl Uav {
         let mut hit = None;
         if motion.length_squared() > 0.0 {
             // Touching a surface is not a collision; moving into it is.
-            if let Some(h) = scene.cast_ball_separating(self.pose.position(), limits.radius, motion) {
+            if let Some(h) = scene.cast_ball_separating(self.pose.position(), limits.radius, motion)
+            {
                 if h.toi < toi {
                     toi = h.toi;
                     hit = Some(CollisionKind::from_static(h.kind));
                 }
             }
-            if let Some((t, kind)) = cast_against_actors(self.pose.position(), motion, limits.radius, actors) {
+            if let Some((t, kind)) =
+                cast_against_actors(self.pose.position(), motion, limits.radius, actors)
+            {
                 if t < toi {
                     toi = t;
                     hit = Some(kind);
@@ -136,10 +168,19 @@ impl Uav {
     }
 }
 
-fn cast_against_actors(pos: Vec3, motion: Vec3, radius: f32, actors: &[Actor]) -> Option<(f32, CollisionKind)> {
+fn cast_against_actors(
+    pos: Vec3,
+    motion: Vec3,
+    radius: f32,
+    actors: &[Actor],
+) -> Option<(f32, CollisionKind)> {
     let ball = Ball::new(radius);
     let reach = motion.length() + radius;
-    let opts = ShapeCastOptions { max_time_of_impact: 1.0, stop_at_penetration: true, ..Default::default() };
+    let opts = ShapeCastOptions {
+        max_time_of_impact: 1.0,
+        stop_at_penetration: true,
+        ..Default::default()
+    };
     let ball_pose = Pose::from_translation(pos);
     let mut best: Option<(f32, CollisionKind)> = None;
     for a in actors {
@@ -148,7 +189,9 @@ fn cast_against_actors(pos: Vec3, motion: Vec3, radius: f32, actors: &[Actor]) -
         }
         let cuboid = Cuboid::new(a.half);
         let pose = Pose::from_parts(a.pose.position(), Rot3::from_rotation_z(a.pose.yaw));
-        if let Ok(Some(hit)) = cast_shapes(&ball_pose, motion, &ball, &pose, Vec3::ZERO, &cuboid, opts) {
+        if let Ok(Some(hit)) =
+            cast_shapes(&ball_pose, motion, &ball, &pose, Vec3::ZERO, &cuboid, opts)
+        {
             if best.is_none_or(|b| hit.time_of_impact < b.0) {
                 best = Some((hit.time_of_impact, actor_kind(a)));
             }
@@ -163,7 +206,11 @@ mod tests {
     use crate::town::Building;
 
     fn wall() -> StaticScene {
-        let b = Building { center: [10.0, 0.0, 10.0], half: [1.0, 20.0, 10.0], color: [0; 3] };
+        let b = Building {
+            center: [10.0, 0.0, 10.0],
+            half: [1.0, 20.0, 10.0],
+            color: [0; 3],
+        };
         StaticScene::build(&[b], &[], [-50.0, -50.0, 50.0, 50.0])
     }
 

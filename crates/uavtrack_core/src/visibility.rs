@@ -74,7 +74,11 @@ pub fn target_visibility(
         if scene.cast_ray(cam.origin, dir, 1.0).is_some() {
             continue;
         }
-        if actors.iter().enumerate().any(|(j, a)| j != target && actor_blocks(a, cam.origin, dir)) {
+        if actors
+            .iter()
+            .enumerate()
+            .any(|(j, a)| j != target && actor_blocks(a, cam.origin, dir))
+        {
             continue;
         }
         visible += 1;
@@ -91,18 +95,33 @@ pub fn target_visibility(
 /// The 2-D box around the projections of the target's 8 corners (those in front of the camera).
 pub fn projected_bbox(camera: &CameraModel, uav: &Pose4, actor: &Actor) -> Option<[f32; 4]> {
     let cam = camera.pose(uav);
-    let mut bb = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
+    let mut bb = [
+        f32::INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NEG_INFINITY,
+    ];
     let mut any = false;
     for p in actor.sample_points(1.0).iter().skip(1) {
         if let Some(px) = camera.project_camera(cam.world_to_camera(*p)) {
             any = true;
-            bb = [bb[0].min(px.0), bb[1].min(px.1), bb[2].max(px.0), bb[3].max(px.1)];
+            bb = [
+                bb[0].min(px.0),
+                bb[1].min(px.1),
+                bb[2].max(px.0),
+                bb[3].max(px.1),
+            ];
         }
     }
     if !any {
         return None;
     }
     let (w, h) = (camera.width as f32, camera.height as f32);
-    let clipped = [bb[0].clamp(0.0, w), bb[1].clamp(0.0, h), bb[2].clamp(0.0, w), bb[3].clamp(0.0, h)];
+    let clipped = [
+        bb[0].clamp(0.0, w),
+        bb[1].clamp(0.0, h),
+        bb[2].clamp(0.0, w),
+        bb[3].clamp(0.0, h),
+    ];
     (clipped[2] > clipped[0] && clipped[3] > clipped[1]).then_some(clipped)
 }

@@ -32,7 +32,12 @@ pub struct WorldConfig {
 
 impl Default for WorldConfig {
     fn default() -> Self {
-        Self { control_hz: 25.0, ticks_per_step: 5, camera: CameraModel::default(), limits: UavLimits::default() }
+        Self {
+            control_hz: 25.0,
+            ticks_per_step: 5,
+            camera: CameraModel::default(),
+            limits: UavLimits::default(),
+        }
     }
 }
 
@@ -43,10 +48,18 @@ impl WorldConfig {
 
     pub fn validate(&self) -> Result<()> {
         if !(1..=CHUNK_LEN).contains(&self.ticks_per_step) {
-            return Err(crate::error::invalid("ticks_per_step", self.ticks_per_step, &format!("an integer in [1, {CHUNK_LEN}]")));
+            return Err(crate::error::invalid(
+                "ticks_per_step",
+                self.ticks_per_step,
+                &format!("an integer in [1, {CHUNK_LEN}]"),
+            ));
         }
         if !(self.control_hz.is_finite() && self.control_hz > 0.0) {
-            return Err(crate::error::invalid("control_hz", self.control_hz, "a frequency > 0"));
+            return Err(crate::error::invalid(
+                "control_hz",
+                self.control_hz,
+                "a frequency > 0",
+            ));
         }
         Ok(())
     }
@@ -76,7 +89,10 @@ impl StepOutput {
 
 /// Whether a chunk is a valid control: finite and physically bounded.
 pub fn chunk_is_valid(chunk: &[[f32; 4]]) -> bool {
-    chunk.iter().flatten().all(|v| v.is_finite() && v.abs() <= MAX_ACTION_MAGNITUDE)
+    chunk
+        .iter()
+        .flatten()
+        .all(|v| v.is_finite() && v.abs() <= MAX_ACTION_MAGNITUDE)
 }
 
 pub struct World {
@@ -140,7 +156,13 @@ impl World {
 
     fn observe(&self, score: StepScore) -> StepOutput {
         let t = self.target();
-        let vis = target_visibility(&self.config.camera, &self.uav.pose, &self.town.scene, &self.actors.list, self.spec.target);
+        let vis = target_visibility(
+            &self.config.camera,
+            &self.uav.pose,
+            &self.town.scene,
+            &self.actors.list,
+            self.spec.target,
+        );
         StepOutput {
             step: self.scorer.steps,
             state: self.uav.state,
@@ -160,30 +182,61 @@ impl World {
     /// the step is untracked, and the episode goes on.
     pub fn step(&mut self, chunk: &[[f32; 4]]) -> Result<StepOutput> {
         if chunk.len() != CHUNK_LEN {
-            return Err(CoreError::ActionShape { got: format!("[{}, 4]", chunk.len()), expected: format!("[{CHUNK_LEN}, 4]") });
+            return Err(CoreError::ActionShape {
+                got: format!("[{}, 4]", chunk.len()),
+                expected: format!("[{CHUNK_LEN}, 4]"),
+            });
         }
         if self.done() {
-            return Err(CoreError::EpisodeNotRunning(format!("it ended with {:?} at step {}; call reset", self.scorer.termination, self.scorer.steps)));
+            return Err(CoreError::EpisodeNotRunning(format!(
+                "it ended with {:?} at step {}; call reset",
+                self.scorer.termination, self.scorer.steps
+            )));
         }
         let valid = chunk_is_valid(chunk);
         let origin = self.uav.pose;
         let dt = self.config.dt();
-        for i in 0..self.config.ticks_per_step {
+        for offset in chunk.iter().take(self.config.ticks_per_step) {
             self.actors.tick(&self.town, dt, &mut self.traffic);
-            if let Some(kind) = self.uav.hit_by_actor(&self.actors.list, self.config.limits.radius) {
+            if let Some(kind) = self
+                .uav
+                .hit_by_actor(&self.actors.list, self.config.limits.radius)
+            {
                 self.uav.collision = Some(kind);
                 self.uav.state = [0.0; 4];
                 break;
             }
-            let desired = if valid { origin.compose(chunk[i]) } else { origin };
-            self.uav.tick(&desired, &self.config.limits, &self.town.scene, &self.actors.list, dt);
+            let desired = if valid {
+                origin.compose(*offset)
+            } else {
+                origin
+            };
+            self.uav.tick(
+                &desired,
+                &self.config.limits,
+                &self.town.scene,
+                &self.actors.list,
+                dt,
+            );
             if self.uav.collision.is_some() {
                 break;
             }
         }
         let distance = (self.uav.pose.position() - self.target().pose.position()).length();
-        let vis = target_visibility(&self.config.camera, &self.uav.pose, &self.town.scene, &self.actors.list, self.spec.target);
-        let score = self.scorer.record(valid, vis.in_fov, vis.visible_fraction, distance, self.uav.collision.is_some());
+        let vis = target_visibility(
+            &self.config.camera,
+            &self.uav.pose,
+            &self.town.scene,
+            &self.actors.list,
+            self.spec.target,
+        );
+        let score = self.scorer.record(
+            valid,
+            vis.in_fov,
+            vis.visible_fraction,
+            distance,
+            self.uav.collision.is_some(),
+        );
         let mut out = self.observe(score);
         out.visibility = vis;
         self.last = out;
@@ -193,7 +246,17 @@ impl World {
     /// The privileged expert's chunk for the current state.
     pub fn expert_chunk(&mut self, mode: ExpertMode) -> Chunk {
         let t = self.spec.target;
-        self.expert.plan(mode, &self.town, &self.actors.list, t, &self.uav.pose, &self.spec, &self.config)
+        let seen = self.last.visibility.visible_fraction;
+        self.expert.plan(
+            mode,
+            &self.town,
+            &self.actors.list,
+            t,
+            &self.uav.pose,
+            seen,
+            &self.spec,
+            &self.config,
+        )
     }
 
     pub fn result(&self) -> EpisodeResult {

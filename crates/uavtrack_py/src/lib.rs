@@ -1,1 +1,35 @@
+//! Python bindings of uavtrack's core: thin wrappers that convert, release the GIL and map
+//! errors. All logic lives in `uavtrack_core`.
 
+mod convert;
+mod episodes;
+mod errors;
+mod gil;
+mod town;
+mod vec_world;
+mod world;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("CHUNK_LEN", uavtrack_core::world::CHUNK_LEN)?;
+    m.add("N_VEHICLES", uavtrack_core::actors::N_VEHICLES)?;
+    m.add("N_PEDESTRIANS", uavtrack_core::actors::N_PEDESTRIANS)?;
+    m.add("ALL_TOWNS", uavtrack_core::town::ALL_TOWNS.to_vec())?;
+    m.add("SEEN_TOWNS", uavtrack_core::town::SEEN_TOWNS.to_vec())?;
+    m.add("UNSEEN_TOWNS", uavtrack_core::town::UNSEEN_TOWNS.to_vec())?;
+    m.add("POSE_TABLE_SCALE", uavtrack_core::episode::POSE_TABLE_SCALE)?;
+    m.add_class::<town::PyTown>()?;
+    m.add_class::<world::PyWorld>()?;
+    m.add_class::<vec_world::PyVecWorld>()?;
+    m.add_function(wrap_pyfunction!(episodes::sample_spec, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::validate_spec, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::run_builtin, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::summarize, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::project_points, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::camera_model, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::relative_pose, m)?)?;
+    Ok(())
+}

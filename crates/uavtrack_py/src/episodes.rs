@@ -1,0 +1,240 @@
+//! Module-level functions: episode sampling, built-in closed-loop runs, aggregation, camera.
+
+use crate::errors::IntoPyResult;
+use crate::gil::enter_core;
+use crate::world::config;
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use serde_json::{json, Value};
+use uavtrack_core::actors::TargetType;
+use uavtrack_core::episode::{EpisodeSpec, SamplerOptions};
+use uavtrack_core::geometry::{CameraModel, Pose4, Vec3};
+use uavtrack_core::runner::{run_episodes, BuiltinPolicy};
+use uavtrack_core::scoring::{aggregate_by, DistanceCategory, EpisodeResult, ScoringConfig};
+use uavtrack_core::{CoreError, Result};
+
+fn parse_target(s: &str) -> Result<TargetType> {
+    match s {
+        "vehicle" => Ok(TargetType::Vehicle),
+        "pedestrian" => Ok(TargetType::Pedestrian),
+        _ => Err(CoreError::InvalidParameter {
+            name: "target_type".into(),
+            got: format!("{s:?}"),
+            expected: "\"vehicle\" or \"pedestrian\"".into(),
+        }),
+    }
+}
+
+fn parse_distance(s: &str) -> Result<DistanceCategory> {
+    match s {
+        "close" => Ok(DistanceCategory::Close),
+        "suitable" => Ok(DistanceCategory::Suitable),
+        "far" | "long" => Ok(DistanceCategory::Far),
+        _ => Err(CoreError::InvalidParameter {
+            name: "distance".into(),
+            got: format!("{s:?}"),
+            expected: "\"close\", \"suitable\" or \"far\"".into(),
+        }),
+    }
+}
+
+/// Samples an episode spec; returns it as JSON.
+#[pyfunction]
+#[pyo3(signature = (town, seed, target_type, distance, *, generic_phrase = 0.1, lookalike_keep = 0.15, horizon = 500, tolerance = 15, d_min = 0.0))]
+#[allow(clippy::too_many_arguments)]
+pub fn sample_spec(
+    py: Python<'_>,
+    town: &str,
+    seed: u64,
+    target_type: &str,
+    distance: &str,
+    generic_phrase: f32,
+    lookalike_keep: f32,
+    horizon: u32,
+    tolerance: u32,
+    d_min: f32,
+) -> PyResult<String> {
+    enter_core(py, || {
+        if !(0.0..=1.0).contains(&generic_phrase) {
+            return Err(CoreError::InvalidParameter {
+                name: "generic_phrase".into(),
+                got: generic_phrase.to_string(),
+                expected: "a probability in [0, 1]".into(),
+            });
+        }
+        if !(0.0..=1.0).contains(&lookalike_keep) {
+            return Err(CoreError::InvalidParameter {
+                name: "lookalike_keep".into(),
+                got: lookalike_keep.to_string(),
+                expected: "a probability in [0, 1]".into(),
+            });
+        }
+        let options = SamplerOptions {
+            generic_phrase,
+            lookalike_keep,
+            scoring: ScoringConfig {
+                tolerance,
+                horizon,
+                d_min,
+            },
+        };
+        EpisodeSpec::sample(
+            town,
+            seed,
+            parse_target(target_type)?,
+            parse_distance(distance)?,
+            &options,
+        )
+        .map(|s| s.to_json())
+    })
+}
+
+/// Validates a spec JSON and returns it normalised.
+#[pyfunction]
+pub fn validate_spec(py: Python<'_>, spec_json: &str) -> PyResult<String> {
+    enter_core(py, || {
+        EpisodeSpec::from_json(spec_json).map(|s| s.to_json())
+    })
+}
+
+/// Runs episodes to their end with a built-in policy ("expert", "perturbed", "hover") in parallel.
+#[pyfunction]
+#[pyo3(signature = (spec_jsons, policy, threads = 0, ticks_per_step = 5))]
+pub fn run_builtin(
+    py: Python<'_>,
+    spec_jsons: Vec<String>,
+    policy: &str,
+    threads: usize,
+    ticks_per_step: usize,
+) -> PyResult<Vec<String>> {
+    enter_core(py, || {
+        let policy = BuiltinPolicy::parse(policy)?;
+        let specs = spec_jsons
+            .iter()
+            .map(|s| EpisodeSpec::from_json(s))
+            .collect::<Result<Vec<_>>>()?;
+        config(ticks_per_step).validate()?;
+        let results = run_episodes(&specs, policy, &config(ticks_per_step), threads)?;
+        Ok(results
+            .iter()
+            .map(|r| serde_json::to_string(r).unwrap_or_default())
+            .collect())
+    })
+}
+
+fn group_json<K: Ord + std::fmt::Display>(
+    results: &[EpisodeResult],
+    key: impl Fn(&EpisodeResult) -> K,
+) -> Value {
+    let map: serde_json::Map<String, Value> = aggregate_by(results, key)
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), json!(v)))
+        .collect();
+    Value::Object(map)
+}
+
+/// SR / ATF over episode results (JSON lines), overall and per town, target type, distance and cell.
+#[pyfunction]
+pub fn summarize(py: Python<'_>, result_jsons: Vec<String>) -> PyResult<String> {
+    let results: Vec<EpisodeResult> = result_jsons
+        .iter()
+        .map(|s| {
+            serde_json::from_str(s).map_err(|e| CoreError::Spec(format!("bad episode result: {e}")))
+        })
+        .collect::<Result<_>>()
+        .py_err(py)?;
+    let overall = uavtrack_core::scoring::aggregate(&results);
+    let out = json!({
+        "overall": overall,
+        "by_town": group_json(&results, |r| r.town.clone()),
+        "by_target": group_json(&results, |r| r.target_type.as_str()),
+        "by_distance": group_json(&results, |r| r.distance.as_str()),
+        "by_cell": group_json(&results, |r| format!("{}/{}", r.target_type.as_str(), r.distance.as_str())),
+        "by_town_cell": group_json(&results, |r| format!("{}/{}/{}", r.town, r.target_type.as_str(), r.distance.as_str())),
+    });
+    Ok(out.to_string())
+}
+
+fn pose_of(p: [f32; 4]) -> Pose4 {
+    Pose4::new(p[0], p[1], p[2], p[3])
+}
+
+/// Projects world points [N, 3] through the camera of a UAV at `uav_pose` (x, y, z, yaw).
+///
+/// Returns a dict: `camera` [N, 3] (optical frame: x right, y down, z forward), `native` [N, 2]
+/// and `policy` [N, 2] pixel coordinates (NaN behind the camera), `in_image` [N] bool.
+#[pyfunction]
+pub fn project_points<'py>(
+    py: Python<'py>,
+    uav_pose: [f32; 4],
+    points: PyReadonlyArray2<'py, f32>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let view = points.as_array();
+    if view.ncols() != 3 {
+        return Err(CoreError::InvalidParameter {
+            name: "points".into(),
+            got: format!("shape {:?}", view.shape()),
+            expected: "float32 array of shape (N, 3)".into(),
+        })
+        .py_err(py);
+    }
+    let cam = CameraModel::default();
+    let pose = cam.pose(&pose_of(uav_pose));
+    let mut pts: Vec<Vec3> = view
+        .rows()
+        .into_iter()
+        .map(|r| Vec3::new(r[0], r[1], r[2]))
+        .collect();
+    pose.world_to_camera_batch(&mut pts);
+    let n = pts.len();
+    let mut native = Vec::with_capacity(2 * n);
+    let mut policy = Vec::with_capacity(2 * n);
+    let mut inside = Vec::with_capacity(n);
+    for p in &pts {
+        match cam.project_camera(*p) {
+            Some(px) => {
+                let q = cam.to_policy(px);
+                native.extend([px.0, px.1]);
+                policy.extend([q.0, q.1]);
+                inside.push(cam.in_image(px));
+            }
+            None => {
+                native.extend([f32::NAN; 2]);
+                policy.extend([f32::NAN; 2]);
+                inside.push(false);
+            }
+        }
+    }
+    let d = PyDict::new(py);
+    let camera: Vec<f32> = pts.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+    d.set_item("camera", PyArray1::from_vec(py, camera).reshape([n, 3])?)?;
+    d.set_item("native", PyArray1::from_vec(py, native).reshape([n, 2])?)?;
+    d.set_item("policy", PyArray1::from_vec(py, policy).reshape([n, 2])?)?;
+    d.set_item("in_image", PyArray1::from_vec(py, inside))?;
+    Ok(d)
+}
+
+/// The camera model as a dict (intrinsics and mount).
+#[pyfunction]
+pub fn camera_model(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let cam = CameraModel::default();
+    let d = PyDict::new(py);
+    d.set_item("width", cam.width)?;
+    d.set_item("height", cam.height)?;
+    d.set_item("hfov_deg", cam.hfov_deg)?;
+    d.set_item("vfov_deg", cam.vfov_deg())?;
+    d.set_item("focal_px", cam.focal())?;
+    d.set_item("mount", cam.mount)?;
+    d.set_item("pitch_deg", cam.pitch_deg)?;
+    d.set_item("policy_size", cam.policy_size)?;
+    d.set_item("letterbox_content", cam.letterbox_content())?;
+    d.set_item("letterbox_offset", cam.letterbox_offset())?;
+    Ok(d)
+}
+
+/// The target pose `P_t` of `target` (x, y, z, yaw) seen from `uav` (x, y, z, yaw), body frame.
+#[pyfunction]
+pub fn relative_pose(uav: [f32; 4], target: [f32; 4]) -> [f32; 4] {
+    uavtrack_core::geometry::relative_pose(&pose_of(uav), &pose_of(target))
+}

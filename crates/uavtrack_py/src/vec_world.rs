@@ -1,0 +1,148 @@
+//! `uavtrack._core.VecWorld`: N worlds stepped together on a rayon pool, GIL released.
+
+use crate::convert::{chunks_from, pose4};
+use crate::gil::enter_core;
+use crate::world::{config, parse_mode};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use uavtrack_core::episode::EpisodeSpec;
+use uavtrack_core::runner::VecWorld;
+use uavtrack_core::world::{StepOutput, CHUNK_LEN};
+
+#[pyclass(name = "VecWorld", module = "uavtrack._core")]
+pub struct PyVecWorld {
+    inner: VecWorld,
+}
+
+fn outputs_to_dict<'py>(py: Python<'py>, outs: &[StepOutput]) -> PyResult<Bound<'py, PyDict>> {
+    let n = outs.len();
+    let d = PyDict::new(py);
+    let stack4 = |f: &dyn Fn(&StepOutput) -> [f32; 4]| -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let v: Vec<f32> = outs.iter().flat_map(f).collect();
+        PyArray1::from_vec(py, v).reshape([n, 4])
+    };
+    d.set_item("state", stack4(&|o| o.state)?)?;
+    d.set_item("target_pose", stack4(&|o| o.target_pose)?)?;
+    d.set_item("uav_pose", stack4(&|o| pose4(&o.uav))?)?;
+    d.set_item("target_world_pose", stack4(&|o| pose4(&o.target_world))?)?;
+    let bools = |f: &dyn Fn(&StepOutput) -> bool| {
+        PyArray1::from_vec(py, outs.iter().map(f).collect::<Vec<bool>>())
+    };
+    d.set_item("tracked", bools(&|o| o.score.tracked))?;
+    d.set_item("valid_control", bools(&|o| o.score.valid_control))?;
+    d.set_item("in_fov", bools(&|o| o.score.in_fov))?;
+    d.set_item("done", bools(&|o| o.done()))?;
+    d.set_item(
+        "visible_fraction",
+        PyArray1::from_vec(
+            py,
+            outs.iter()
+                .map(|o| o.visibility.visible_fraction)
+                .collect::<Vec<f32>>(),
+        ),
+    )?;
+    d.set_item(
+        "distance",
+        PyArray1::from_vec(
+            py,
+            outs.iter().map(|o| o.score.distance).collect::<Vec<f32>>(),
+        ),
+    )?;
+    d.set_item(
+        "step",
+        PyArray1::from_vec(py, outs.iter().map(|o| o.step).collect::<Vec<u32>>()),
+    )?;
+    d.set_item(
+        "termination",
+        outs.iter()
+            .map(|o| o.termination.as_str())
+            .collect::<Vec<_>>(),
+    )?;
+    Ok(d)
+}
+
+#[pymethods]
+impl PyVecWorld {
+    #[new]
+    #[pyo3(signature = (spec_jsons, threads = 0, ticks_per_step = 5))]
+    fn new(
+        py: Python<'_>,
+        spec_jsons: Vec<String>,
+        threads: usize,
+        ticks_per_step: usize,
+    ) -> PyResult<Self> {
+        let inner = enter_core(py, || {
+            let specs = spec_jsons
+                .iter()
+                .map(|s| EpisodeSpec::from_json(s))
+                .collect::<Result<Vec<_>, _>>()?;
+            VecWorld::new(specs, config(ticks_per_step), threads)
+        })?;
+        Ok(Self { inner })
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    /// Steps every running world with its chunk (float32 [N, 25, 4]); finished worlds hold.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let chunks = chunks_from(py, actions, Some(self.inner.len()))?;
+        let inner = &mut self.inner;
+        let outs = enter_core(py, || inner.step(&chunks))?;
+        outputs_to_dict(py, &outs)
+    }
+
+    /// The expert's chunks for all worlds, float32 [N, 25, 4].
+    #[pyo3(signature = (mode = "expert"))]
+    fn expert_actions<'py>(
+        &mut self,
+        py: Python<'py>,
+        mode: &str,
+    ) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        let mode = parse_mode(py, mode)?;
+        let inner = &mut self.inner;
+        let chunks = enter_core(py, || Ok(inner.expert_chunks(mode)))?;
+        let n = chunks.len();
+        let flat: Vec<f32> = chunks.iter().flatten().flatten().copied().collect();
+        PyArray1::from_vec(py, flat).reshape([n, CHUNK_LEN, 4])
+    }
+
+    /// Starts a new episode in world `index`; returns its first output.
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        index: usize,
+        spec_json: &str,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let inner = &mut self.inner;
+        let out = enter_core(py, || {
+            let spec = EpisodeSpec::from_json(spec_json)?;
+            inner.reset(index, spec).copied()
+        })?;
+        outputs_to_dict(py, &[out])
+    }
+
+    /// The latest outputs of all worlds.
+    fn observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let outs: Vec<StepOutput> = self.inner.worlds.iter().map(|w| *w.last()).collect();
+        outputs_to_dict(py, &outs)
+    }
+
+    fn results_json(&self) -> Vec<String> {
+        self.inner
+            .worlds
+            .iter()
+            .map(|w| serde_json::to_string(&w.result()).unwrap_or_default())
+            .collect()
+    }
+
+    fn spec_jsons(&self) -> Vec<String> {
+        self.inner.worlds.iter().map(|w| w.spec.to_json()).collect()
+    }
+}
