@@ -74,8 +74,10 @@ def cmd_run_expert(args: argparse.Namespace) -> int:
             summary = summarize(results)
             steps = sum(r["steps"] for r in results)
             report[f"{label}/{policy}"] = {"towns": towns, "summary": summary, "seconds": elapsed}
-            print(f"\n{policy} on {label} towns ({', '.join(towns)}): {len(results)} episodes, "
-                  f"{steps} steps in {elapsed:.1f} s ({steps / max(elapsed, 1e-9):,.0f} steps/s)")
+            print(
+                f"\n{policy} on {label} towns ({', '.join(towns)}): {len(results)} episodes, "
+                f"{steps} steps in {elapsed:.1f} s ({steps / max(elapsed, 1e-9):,.0f} steps/s)"
+            )
             print(cell_table(summary, args.targets, args.distances))
     if out:
         (out / "summary.json").write_text(json.dumps(report, indent=2))
@@ -93,8 +95,10 @@ def cmd_towns(args: argparse.Namespace) -> int:
         b = t.bounds
         split = "seen" if t.seen else "unseen"
         size = f"{b[2] - b[0]:.0f} x {b[3] - b[1]:.0f}"
-        print(f"{name:9} {split:7} {size:>13} {len(t.roads()):>6} {len(t.buildings()):>9} "
-              f"{len(t.obstacles()):>9}")
+        print(
+            f"{name:9} {split:7} {size:>13} {len(t.roads()):>6} {len(t.buildings()):>9} "
+            f"{len(t.obstacles()):>9}"
+        )
     return EXIT_OK
 
 
@@ -105,13 +109,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run-expert", help="run the expert / hover baselines and print SR, ATF")
     r.add_argument("--towns", default="all", help="seen, unseen, all, or a comma list of towns")
-    r.add_argument("--policies", default=["expert", "hover"],
-                   type=lambda s: _split(s, BUILTIN_POLICIES, "policies"),
-                   help="comma list of expert, perturbed, hover")
-    r.add_argument("--targets", default=list(TARGET_TYPES),
-                   type=lambda s: _split(s, TARGET_TYPES, "targets"))
-    r.add_argument("--distances", default=list(DISTANCES),
-                   type=lambda s: _split(s, DISTANCES, "distances"))
+    r.add_argument(
+        "--policies",
+        default=["expert", "hover"],
+        type=lambda s: _split(s, BUILTIN_POLICIES, "policies"),
+        help="comma list of expert, perturbed, hover",
+    )
+    r.add_argument(
+        "--targets", default=list(TARGET_TYPES), type=lambda s: _split(s, TARGET_TYPES, "targets")
+    )
+    r.add_argument(
+        "--distances", default=list(DISTANCES), type=lambda s: _split(s, DISTANCES, "distances")
+    )
     r.add_argument("--episodes-per-cell", type=int, default=20)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--threads", type=int, default=0, help="worker threads (0 = all cores)")

@@ -153,9 +153,7 @@ class TrackingEnv(gym.Env):
         """The episode's language instruction."""
         return self.spec_dict["instruction"]
 
-    def step(
-        self, action: Any
-    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """Executes an action chunk; returns (obs, reward, terminated, truncated, info).
 
         Raises:
@@ -237,7 +235,8 @@ def check_env(env: TrackingEnv, seed: int = 0) -> None:
     obs_b, _ = env.reset(seed=seed, options={"spec": spec})
     trace_b = [env.step(env.expert_action())[0]["target_pose"] for _ in range(5)]
     assert np.array_equal(obs_a["target_pose"], obs_b["target_pose"]), "reset is not reproducible"
-    assert all(np.array_equal(a, b) for a, b in zip(trace_a, trace_b)), "steps not reproducible"
+    same = all(np.array_equal(a, b) for a, b in zip(trace_a, trace_b, strict=True))
+    assert same, "steps are not reproducible"
     assert env.observation_space.contains(obs_a), "observation outside observation_space"
     try:
         env.step(np.zeros((3, 4), dtype=np.float32))

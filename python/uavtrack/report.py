@@ -8,12 +8,13 @@ from typing import Any
 _LABEL = {"vehicle": "Veh.", "pedestrian": "Ped."}
 
 
-def cell_table(
-    summary: dict[str, Any], targets: Sequence[str], distances: Sequence[str]
-) -> str:
+def cell_table(summary: dict[str, Any], targets: Sequence[str], distances: Sequence[str]) -> str:
     """A Markdown table of ATF and SR (%) per (target, distance) cell of a summary."""
-    head = "| Target | " + " | ".join(f"{d.capitalize()} ATF | {d.capitalize()} SR (%)"
-                                       for d in distances) + " |"
+    head = (
+        "| Target | "
+        + " | ".join(f"{d.capitalize()} ATF | {d.capitalize()} SR (%)" for d in distances)
+        + " |"
+    )
     rule = "|---" * (1 + 2 * len(distances)) + "|"
     lines = [head, rule]
     cells = summary["by_cell"]

@@ -90,8 +90,9 @@ def resolve_towns(towns: str | Iterable[str]) -> list[str]:
     out = list(towns)
     for t in out:
         if t not in ALL_TOWNS:
+            expected = ", ".join(ALL_TOWNS)
             raise UnknownTownError(
-                f"unknown town {t!r}; expected one of {', '.join(ALL_TOWNS)}, 'seen', 'unseen', 'all'"
+                f"unknown town {t!r}; expected one of {expected}, 'seen', 'unseen', 'all'"
             )
     if not out:
         raise UnknownTownError("no towns given; expected at least one town name")
@@ -106,8 +107,9 @@ def episode_grid(
     seed: int = 0,
     **options: Any,
 ) -> list[Spec]:
-    """A deterministic list of episodes: for each (target, distance) cell, `episodes_per_cell`
-    episodes spread round-robin over `towns`.
+    """A deterministic list of episodes, `episodes_per_cell` per (target, distance) cell.
+
+    The episodes of a cell are spread round-robin over `towns`.
 
     Episode ``k`` of cell ``c`` gets seed ``seed * 1_000_000 + c * 10_000 + k``, so adding
     towns or cells never changes the other episodes.

@@ -139,6 +139,19 @@ impl World {
             spec,
         };
         world.last = world.observe(StepScore::default());
+        // The start is scored as a preview (what a step here would see); it counts for nothing.
+        let v = world.last.visibility;
+        let distance = (world.uav.pose.position() - world.target().pose.position()).length();
+        let in_range = distance >= world.spec.scoring.d_min && distance <= d_max;
+        world.last.score = StepScore {
+            valid_control: true,
+            in_fov: v.in_fov,
+            visible_fraction: v.visible_fraction,
+            distance,
+            in_range,
+            tracked: v.in_fov && v.visible_fraction > 0.0 && in_range,
+            consecutive_misses: 0,
+        };
         Ok(world)
     }
 

@@ -100,9 +100,21 @@ impl PyWorld {
         self.inner.spec.target
     }
 
-    /// Attributes of every actor as JSON (a list, target at `target_index`).
+    /// Attributes of every actor as JSON (a list, target at `target_index`), each with its
+    /// instruction `phrase` and, for vehicles, its `color_name`.
     fn actor_attributes_json(&self) -> String {
-        let attrs: Vec<_> = self.inner.actors.list.iter().map(|a| &a.attrs).collect();
+        let attrs: Vec<serde_json::Value> = self
+            .inner
+            .actors
+            .list
+            .iter()
+            .map(|a| {
+                let mut v = serde_json::to_value(&a.attrs).unwrap_or_default();
+                v["phrase"] = a.attrs.phrase().into();
+                v["color_name"] = a.attrs.color_name().into();
+                v
+            })
+            .collect();
         serde_json::to_string(&attrs).unwrap_or_default()
     }
 

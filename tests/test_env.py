@@ -1,0 +1,171 @@
+import numpy as np
+import pytest
+
+import uavtrack
+from uavtrack.errors import EpisodeNotRunningError, InvalidActionError, UavTrackError
+
+
+def test_gymnasium_checker_and_self_check():
+    uavtrack.check_env(uavtrack.TrackingEnv(towns=["Town02"]), seed=4)
+
+
+def test_reset_step_contract(vehicle_spec):
+    env = uavtrack.TrackingEnv()
+    obs, info = env.reset(options={"spec": vehicle_spec})
+    assert set(obs) == {"state", "target_pose"}
+    assert obs["state"].dtype == np.float32 and obs["state"].shape == (4,)
+    assert info["instruction"] == vehicle_spec["instruction"]
+    assert info["step"] == 0
+    # The target starts ahead of the UAV, below it, inside the category's 35 m.
+    dx, dy, dz, _ = obs["target_pose"]
+    assert dx > 0 and dz < 0 and np.hypot(np.hypot(dx, dy), dz) <= 35.0
+    assert info["tracked"] and info["in_fov"] and info["distance"] > 0, "the start is in view"
+    rewards = []
+    for _ in range(10):
+        obs, reward, terminated, truncated, info = env.step(env.expert_action())
+        assert not terminated and not truncated
+        rewards.append(reward)
+    assert sum(rewards) >= 8, rewards
+    for key in ("visible_fraction", "in_fov", "distance", "consecutive_misses", "uav_pose"):
+        assert key in info
+
+
+def test_same_seed_same_episode():
+    a, b = uavtrack.TrackingEnv(towns=["Town06"]), uavtrack.TrackingEnv(towns=["Town06"])
+    oa, _ = a.reset(seed=9)
+    ob, _ = b.reset(seed=9)
+    assert a.spec_dict == b.spec_dict
+    np.testing.assert_array_equal(oa["target_pose"], ob["target_pose"])
+    for _ in range(30):
+        ra = a.step(a.expert_action("perturbed"))
+        rb = b.step(b.expert_action("perturbed"))
+        np.testing.assert_array_equal(ra[4]["uav_pose"], rb[4]["uav_pose"])
+        np.testing.assert_array_equal(ra[0]["state"], rb[0]["state"])
+
+
+def test_bad_actions_raise_named_errors(vehicle_spec):
+    env = uavtrack.TrackingEnv()
+    env.reset(options={"spec": vehicle_spec})
+    with pytest.raises(InvalidActionError, match=r"shape \(25, 4\).*\(24, 4\)"):
+        env.step(np.zeros((24, 4), dtype=np.float32))
+    with pytest.raises(InvalidActionError, match="dtype"):
+        env.step(np.zeros((25, 4), dtype=np.complex64))
+    with pytest.raises(InvalidActionError, match="dtype"):
+        env.step([["a"] * 4] * 25)
+    with pytest.raises(InvalidActionError):
+        env.step([[0.0, 1.0], [2.0]])
+    # The raw binding checks too, and the errors are ValueErrors as well.
+    with pytest.raises(ValueError, match="float32"):
+        env.world.step(np.zeros((25, 4), dtype=np.float64))
+    with pytest.raises(InvalidActionError, match="numpy"):
+        env.world.step([[0.0] * 4] * 25)
+    # Nothing above advanced the episode.
+    assert env.world.steps == 0
+
+
+def test_nan_is_invalid_control_and_the_episode_goes_on(vehicle_spec):
+    env = uavtrack.TrackingEnv()
+    env.reset(options={"spec": vehicle_spec})
+    before = env.world.observation()["uav_pose"]
+    actions = env.expert_action()
+    actions[2, 1] = np.inf
+    _, reward, terminated, _, info = env.step(actions)
+    assert not info["valid_control"] and reward == 0.0 and not terminated
+    np.testing.assert_array_equal(info["uav_pose"], before)
+    _, reward, _, _, info = env.step(env.expert_action())
+    assert info["valid_control"]
+    assert env.result()["invalid_controls"] == 1
+
+
+def test_float64_and_int_actions_are_accepted(vehicle_spec):
+    env = uavtrack.TrackingEnv()
+    env.reset(options={"spec": vehicle_spec})
+    env.step(env.expert_action().astype(np.float64))
+    env.step(np.zeros((25, 4), dtype=np.int64))
+    assert env.world.steps == 2
+
+
+def test_hover_loses_the_target_then_step_raises(vehicle_spec):
+    env = uavtrack.TrackingEnv()
+    env.reset(options={"spec": vehicle_spec})
+    terminated = truncated = False
+    steps = 0
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(np.zeros((25, 4), np.float32))
+        steps += 1
+    assert terminated and info["termination"] == "lost"
+    assert info["consecutive_misses"] == 15
+    assert 0 < env.result()["tracked_steps"] <= steps - 15
+    with pytest.raises(EpisodeNotRunningError, match="reset"):
+        env.step(np.zeros((25, 4), np.float32))
+
+
+def test_env_before_reset_and_bad_arguments():
+    env = uavtrack.TrackingEnv()
+    with pytest.raises(EpisodeNotRunningError):
+        env.step(np.zeros((25, 4), np.float32))
+    with pytest.raises(UavTrackError):
+        uavtrack.TrackingEnv(target_types=["boat"])
+    with pytest.raises(UavTrackError):
+        uavtrack.TrackingEnv(distances=[])
+    with pytest.raises(UavTrackError):
+        env.reset(options={"spec": {"town": "Town01"}})
+    with pytest.raises(UavTrackError, match="mode"):
+        env.reset(seed=1)
+        env.expert_action("reckless")
+
+
+def test_vec_env_matches_single_envs():
+    specs = [uavtrack.sample_spec("Town07", s, "vehicle", "far") for s in range(3)]
+    singles = [uavtrack.TrackingEnv() for _ in specs]
+    for env, spec in zip(singles, specs, strict=True):
+        env.reset(options={"spec": spec})
+    vec = uavtrack.VecEnv(specs, threads=2)
+    for _ in range(40):
+        chunks = vec.expert_actions("perturbed")
+        single_chunks = np.stack([e.expert_action("perturbed") for e in singles])
+        np.testing.assert_array_equal(chunks, single_chunks)
+        out = vec.step(chunks)
+        for i, env in enumerate(singles):
+            if env.world.done:
+                continue
+            _, _, _, _, info = env.step(single_chunks[i])
+            np.testing.assert_array_equal(out["uav_pose"][i], info["uav_pose"])
+            assert out["tracked"][i] == info["tracked"]
+    with pytest.raises(InvalidActionError, match=r"\(3, 25, 4\)"):
+        vec.step(np.zeros((2, 25, 4), np.float32))
+
+
+def test_vec_env_thread_count_does_not_matter():
+    specs = [uavtrack.sample_spec("Town01", s, "pedestrian", "suitable") for s in range(4)]
+    a, b = uavtrack.VecEnv(specs, threads=1), uavtrack.VecEnv(specs, threads=2)
+    for _ in range(60):
+        oa = a.step(a.expert_actions("perturbed"))
+        ob = b.step(b.expert_actions("perturbed"))
+        np.testing.assert_array_equal(oa["uav_pose"], ob["uav_pose"])
+    assert a.results() == b.results()
+    out = a.reset_at(0, specs[1])
+    assert out["step"][0] == 0
+
+
+def test_core_calls_release_the_gil(vehicle_spec):
+    import threading
+
+    counter = [0]
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            counter[0] += 1
+
+    t = threading.Thread(target=spin)
+    t.start()
+    try:
+        before = counter[0]
+        # One long call into Rust: a held GIL would freeze the counting thread throughout.
+        uavtrack.run_builtin([vehicle_spec] * 6, "expert", threads=1)
+        during = counter[0] - before
+    finally:
+        stop.set()
+        t.join()
+    assert during > 10_000, during

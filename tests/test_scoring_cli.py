@@ -1,0 +1,139 @@
+import json
+
+import pytest
+
+import uavtrack
+from uavtrack.cli import main
+
+
+def test_expert_tracks_hover_loses():
+    specs = uavtrack.episode_grid(["Town02", "Town05"], ["vehicle", "pedestrian"], ["far"], 3)
+    expert = uavtrack.summarize(uavtrack.run_builtin(specs, "expert"))
+    hover = uavtrack.summarize(uavtrack.run_builtin(specs, "hover"))
+    assert expert["overall"]["sr"] >= 5 / 6
+    assert hover["overall"]["sr"] == 0.0
+    assert hover["overall"]["atf"] < expert["overall"]["atf"] / 4
+
+
+def test_summary_matches_hand_computation():
+    results = [
+        {
+            "town": "A",
+            "seed": 1,
+            "target_type": "vehicle",
+            "distance": "close",
+            "instruction": "",
+            "steps": 500,
+            "tracked_steps": 480,
+            "success": True,
+            "termination": "success",
+            "collision": False,
+            "invalid_controls": 0,
+        },
+        {
+            "town": "A",
+            "seed": 2,
+            "target_type": "vehicle",
+            "distance": "close",
+            "instruction": "",
+            "steps": 120,
+            "tracked_steps": 100,
+            "success": False,
+            "termination": "lost",
+            "collision": False,
+            "invalid_controls": 3,
+        },
+        {
+            "town": "B",
+            "seed": 3,
+            "target_type": "pedestrian",
+            "distance": "far",
+            "instruction": "",
+            "steps": 60,
+            "tracked_steps": 59,
+            "success": False,
+            "termination": "collision",
+            "collision": True,
+            "invalid_controls": 0,
+        },
+    ]
+    s = uavtrack.summarize(results)
+    assert s["overall"]["episodes"] == 3 and s["overall"]["successes"] == 1
+    assert s["overall"]["sr"] == pytest.approx(1 / 3)
+    assert s["overall"]["atf"] == pytest.approx((480 + 100 + 59) / 3)
+    assert s["overall"]["collisions"] == 1
+    assert s["by_cell"]["vehicle/close"]["atf"] == pytest.approx(290)
+    assert s["by_town"]["B"]["sr"] == 0.0
+
+
+def test_builtin_runs_do_not_depend_on_threads():
+    specs = uavtrack.episode_grid(["Town07"], ["pedestrian"], ["close"], 4)
+    one = uavtrack.run_builtin(specs, "perturbed", threads=1)
+    two = uavtrack.run_builtin(specs, "perturbed", threads=2)
+    assert one == two
+
+
+def test_cli_run_expert(tmp_path, capsys):
+    code = main(
+        [
+            "run-expert",
+            "--towns",
+            "Town02",
+            "--episodes-per-cell",
+            "2",
+            "--distances",
+            "far",
+            "--no-progress",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "| Veh. |" in out and "| Ped. |" in out and "Far SR (%)" in out
+    lines = (tmp_path / "expert.episodes.jsonl").read_text().splitlines()
+    assert len(lines) == 4 and json.loads(lines[0])["town"] == "Town02"
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["custom/hover"]["summary"]["overall"]["episodes"] == 4
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run-expert", "--towns", "Town42", "--no-progress"],
+        ["run-expert", "--policies", "genius", "--no-progress"],
+        ["run-expert", "--episodes-per-cell", "0", "--no-progress"],
+    ],
+)
+def test_cli_bad_input_exits_2(argv, capsys):
+    with pytest.raises(SystemExit) if "genius" in argv else _nullcontext():
+        code = main(argv)
+        assert code == 2
+    err = capsys.readouterr().err
+    assert "error" in err
+
+
+class _nullcontext:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_cli_towns(capsys):
+    assert main(["towns"]) == 0
+    out = capsys.readouterr().out
+    assert "Town10HD" in out and "unseen" in out
+
+
+@pytest.mark.slow
+def test_acceptance_expert_and_hover_bars():
+    """The issue's bar: expert SR >= 0.95 per cell (seen), >= 0.90 (unseen); hover <= 0.05."""
+    for towns, bar in (("seen", 0.95), ("unseen", 0.90)):
+        specs = uavtrack.episode_grid(uavtrack.resolve_towns(towns), episodes_per_cell=20)
+        expert = uavtrack.summarize(uavtrack.run_builtin(specs, "expert"))
+        for cell, agg in expert["by_cell"].items():
+            assert agg["sr"] >= bar, (towns, cell, agg)
+        hover = uavtrack.summarize(uavtrack.run_builtin(specs, "hover"))
+        assert hover["overall"]["sr"] <= 0.05
