@@ -514,11 +514,7 @@ impl Actors {
 
     /// Advances every actor by `dt` seconds.
     pub fn tick(&mut self, town: &Town, dt: f32, rng: &mut Rng) {
-        let snapshot: Vec<(Pose4, Vec3, bool)> = self
-            .list
-            .iter()
-            .map(|a| (a.pose, a.half, a.is_vehicle()))
-            .collect();
+        let snapshot: Vec<Footprint> = self.list.iter().map(Footprint::of).collect();
         for i in 0..self.list.len() {
             let before = self.list[i].pose;
             let a = &mut self.list[i];
@@ -584,22 +580,45 @@ fn cruise_speed(town: &Town, v: &VehicleMotion, attrs: &Attributes) -> f32 {
     }
 }
 
+/// What car following needs of an actor, computed once per tick.
+struct Footprint {
+    x: f32,
+    y: f32,
+    /// Heading as a unit vector.
+    c: f32,
+    s: f32,
+    half_length: f32,
+    half_width: f32,
+    vehicle: bool,
+}
+
+impl Footprint {
+    fn of(a: &Actor) -> Self {
+        let (s, c) = a.pose.yaw.sin_cos();
+        Self { x: a.pose.x, y: a.pose.y, c, s, half_length: a.half.x, half_width: a.half.y, vehicle: a.is_vehicle() }
+    }
+}
+
 /// Free distance ahead of vehicle `i` to the nearest actor in its corridor (same-direction
 /// traffic and any pedestrian), or infinity.
-fn leader_gap(i: usize, snapshot: &[(Pose4, Vec3, bool)]) -> f32 {
-    let (pose, half, _) = snapshot[i];
+fn leader_gap(i: usize, snapshot: &[Footprint]) -> f32 {
+    const LOOKAHEAD: f32 = 60.0;
+    let me = &snapshot[i];
     let mut gap = f32::INFINITY;
-    for (j, (op, oh, vehicle)) in snapshot.iter().enumerate() {
-        if j == i {
+    for (j, o) in snapshot.iter().enumerate() {
+        let (dx, dy) = (o.x - me.x, o.y - me.y);
+        if j == i || dx * dx + dy * dy > LOOKAHEAD * LOOKAHEAD {
             continue;
         }
-        if *vehicle && wrap_angle(op.yaw - pose.yaw).cos() < 0.5 {
+        // Oncoming and crossing traffic is not followed (cos of the heading difference < 0.5).
+        if o.vehicle && o.c * me.c + o.s * me.s < 0.5 {
             continue;
         }
-        let b = pose.world_to_body(op.position());
-        let reach = oh.x.max(oh.y);
-        if b.x > 0.0 && b.x < 60.0 && b.y.abs() < half.y + reach + 0.4 {
-            gap = gap.min(b.x - half.x - reach);
+        let ahead = me.c * dx + me.s * dy;
+        let side = -me.s * dx + me.c * dy;
+        let reach = o.half_length.max(o.half_width);
+        if ahead > 0.0 && side.abs() < me.half_width + reach + 0.4 {
+            gap = gap.min(ahead - me.half_length - reach);
         }
     }
     gap

@@ -159,6 +159,16 @@ impl StaticScene {
             })
     }
 
+    /// The same query as [`Self::cast_ray`] without the BVH: every collider is tested. The
+    /// reference for tests and the peer in benchmarks.
+    pub fn cast_ray_brute_force(&self, origin: Vec3, dir: Vec3, max_toi: f32) -> Option<f32> {
+        let ray = Ray::new(origin, dir);
+        self.colliders
+            .iter()
+            .filter_map(|(_, c)| c.shape().cast_ray(c.position(), &ray, max_toi, true))
+            .min_by(f32::total_cmp)
+    }
+
     /// Whether the segment from `a` to `b` is free of static geometry.
     pub fn segment_clear(&self, a: Vec3, b: Vec3) -> bool {
         self.cast_ray(a, b - a, 1.0).is_none()
@@ -217,6 +227,31 @@ impl StaticScene {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::Rng;
+    use crate::town::Town;
+
+    #[test]
+    fn bvh_agrees_with_brute_force() {
+        let town = Town::get("Town10HD").unwrap();
+        let mut rng = Rng::new(17);
+        let b = town.bounds;
+        let mut hits = 0;
+        for _ in 0..400 {
+            let o = Vec3::new(rng.range(b[0], b[2]), rng.range(b[1], b[3]), rng.range(0.5, 40.0));
+            let d = Vec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-0.6, 0.3)) * 80.0;
+            let fast = town.scene.cast_ray(o, d, 1.0).map(|h| h.toi);
+            let slow = town.scene.cast_ray_brute_force(o, d, 1.0);
+            match (fast, slow) {
+                (Some(a), Some(b)) => {
+                    assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+                    hits += 1;
+                }
+                (None, None) => {}
+                other => panic!("disagree: {other:?}"),
+            }
+        }
+        assert!(hits > 100, "{hits}");
+    }
 
     fn one_building() -> StaticScene {
         let b = Building {

@@ -1,0 +1,41 @@
+# uavtrack developer tasks. `make help` lists them.
+PYTHON ?= python3
+
+.PHONY: help install test test-fast test-rust test-python bench lint fmt run clean
+
+help: ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "} {printf "  %-12s %s\n", $$1, $$2}'
+
+install: ## build the Rust core and install the package with test tools
+	$(PYTHON) -m pip install '.[test]'
+
+test: test-rust test-python ## all tests: cargo test, pytest (fast and slow)
+	$(PYTHON) -m pytest -m slow
+
+test-fast: test-python ## the fast pytest run only
+
+test-rust: ## cargo test for the whole workspace
+	cargo test --workspace
+
+test-python: ## pytest without the slow closed-loop acceptance runs
+	$(PYTHON) -m pytest
+
+bench: ## criterion benchmarks of the core, written to BENCHMARKS.md
+	$(PYTHON) benchmarks/core_bench.py
+
+lint: ## rustfmt, clippy (warnings are errors), ruff
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets -- -D warnings
+	$(PYTHON) -m ruff check python tests benchmarks
+	$(PYTHON) -m ruff format --check python tests benchmarks
+
+fmt: ## format Rust and Python sources
+	cargo fmt --all
+	$(PYTHON) -m ruff format python tests benchmarks
+
+run: ## the main job: expert and hover baselines on all towns
+	uavtrack run-expert --episodes-per-cell 20
+
+clean: ## remove build outputs
+	cargo clean
+	rm -rf dist build results
