@@ -169,3 +169,30 @@ def test_core_calls_release_the_gil(vehicle_spec):
         stop.set()
         t.join()
     assert during > 10_000, during
+
+
+def test_world_parameters_are_checked(vehicle_spec):
+    from uavtrack import _core
+    from uavtrack.errors import InvalidParameterError
+
+    text = uavtrack.spec_to_json(vehicle_spec)
+    with pytest.raises(InvalidParameterError, match="ticks_per_step"):
+        _core.World(text, 0)
+    with pytest.raises(InvalidParameterError, match="ticks_per_step"):
+        uavtrack.VecEnv([vehicle_spec], ticks_per_step=26)
+    with pytest.raises(InvalidParameterError):
+        uavtrack.VecEnv([])
+    with pytest.raises(InvalidParameterError, match="policy"):
+        uavtrack.run_builtin([vehicle_spec], "teleport")
+
+
+def test_ticks_per_step_is_configurable(vehicle_spec):
+    fast, slow = uavtrack.TrackingEnv(ticks_per_step=1), uavtrack.TrackingEnv(ticks_per_step=5)
+    for env in (fast, slow):
+        env.reset(options={"spec": vehicle_spec})
+    moved = []
+    for env in (fast, slow):
+        start = env.world.observation()["target_world_pose"]
+        _, _, _, _, info = env.step(np.zeros((25, 4), np.float32))
+        moved.append(np.linalg.norm(info["target_world_pose"][:2] - start[:2]))
+    assert moved[1] == pytest.approx(5 * moved[0], rel=0.2)

@@ -595,7 +595,15 @@ struct Footprint {
 impl Footprint {
     fn of(a: &Actor) -> Self {
         let (s, c) = a.pose.yaw.sin_cos();
-        Self { x: a.pose.x, y: a.pose.y, c, s, half_length: a.half.x, half_width: a.half.y, vehicle: a.is_vehicle() }
+        Self {
+            x: a.pose.x,
+            y: a.pose.y,
+            c,
+            s,
+            half_length: a.half.x,
+            half_width: a.half.y,
+            vehicle: a.is_vehicle(),
+        }
     }
 }
 

@@ -237,8 +237,16 @@ mod tests {
         let b = town.bounds;
         let mut hits = 0;
         for _ in 0..400 {
-            let o = Vec3::new(rng.range(b[0], b[2]), rng.range(b[1], b[3]), rng.range(0.5, 40.0));
-            let d = Vec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-0.6, 0.3)) * 80.0;
+            let o = Vec3::new(
+                rng.range(b[0], b[2]),
+                rng.range(b[1], b[3]),
+                rng.range(0.5, 40.0),
+            );
+            let d = Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-0.6, 0.3),
+            ) * 80.0;
             let fast = town.scene.cast_ray(o, d, 1.0).map(|h| h.toi);
             let slow = town.scene.cast_ray_brute_force(o, d, 1.0);
             match (fast, slow) {

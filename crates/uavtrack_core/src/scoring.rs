@@ -81,9 +81,10 @@ impl ScoringConfig {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Termination {
+    #[default]
     Running,
     /// Reached the horizon with no fatal failure.
     Success,

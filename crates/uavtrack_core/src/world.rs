@@ -66,7 +66,7 @@ impl WorldConfig {
 }
 
 /// What one step returns.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct StepOutput {
     pub step: u32,
     /// `S_t = [vx, vy, vz, yaw_rate]`, body frame.
@@ -125,25 +125,14 @@ impl World {
             actors,
             config,
             expert,
-            last: StepOutput {
-                step: 0,
-                state: [0.0; 4],
-                target_pose: [0.0; 4],
-                score: StepScore::default(),
-                visibility: Visibility::default(),
-                termination: Termination::Running,
-                collision: None,
-                uav: start,
-                target_world: Pose4::default(),
-            },
+            last: StepOutput::default(),
             spec,
         };
-        world.last = world.observe(StepScore::default());
         // The start is scored as a preview (what a step here would see); it counts for nothing.
-        let v = world.last.visibility;
+        let v = world.visibility();
         let distance = (world.uav.pose.position() - world.target().pose.position()).length();
         let in_range = distance >= world.spec.scoring.d_min && distance <= d_max;
-        world.last.score = StepScore {
+        let preview = StepScore {
             valid_control: true,
             in_fov: v.in_fov,
             visible_fraction: v.visible_fraction,
@@ -152,6 +141,7 @@ impl World {
             tracked: v.in_fov && v.visible_fraction > 0.0 && in_range,
             consecutive_misses: 0,
         };
+        world.last = world.observe(preview, v);
         Ok(world)
     }
 
@@ -167,15 +157,18 @@ impl World {
         self.scorer.done()
     }
 
-    fn observe(&self, score: StepScore) -> StepOutput {
-        let t = self.target();
-        let vis = target_visibility(
+    fn visibility(&self) -> Visibility {
+        target_visibility(
             &self.config.camera,
             &self.uav.pose,
             &self.town.scene,
             &self.actors.list,
             self.spec.target,
-        );
+        )
+    }
+
+    fn observe(&self, score: StepScore, vis: Visibility) -> StepOutput {
+        let t = self.target();
         StepOutput {
             step: self.scorer.steps,
             state: self.uav.state,
@@ -236,13 +229,7 @@ impl World {
             }
         }
         let distance = (self.uav.pose.position() - self.target().pose.position()).length();
-        let vis = target_visibility(
-            &self.config.camera,
-            &self.uav.pose,
-            &self.town.scene,
-            &self.actors.list,
-            self.spec.target,
-        );
+        let vis = self.visibility();
         let score = self.scorer.record(
             valid,
             vis.in_fov,
@@ -250,10 +237,8 @@ impl World {
             distance,
             self.uav.collision.is_some(),
         );
-        let mut out = self.observe(score);
-        out.visibility = vis;
-        self.last = out;
-        Ok(out)
+        self.last = self.observe(score, vis);
+        Ok(self.last)
     }
 
     /// The privileged expert's chunk for the current state.

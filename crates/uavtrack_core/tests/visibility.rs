@@ -2,7 +2,7 @@
 
 use rapier3d::prelude::{RigidBodyBuilder, RigidBodySet};
 use uavtrack_core::actors::{
-    sample_pedestrian_attributes, sample_vehicle_attributes, Actor, Motion,
+    sample_pedestrian_attributes, sample_vehicle_attributes, Actor, Attributes, Motion,
 };
 use uavtrack_core::geometry::{CameraModel, Pose4, Vec3};
 use uavtrack_core::rng::Rng;
@@ -10,12 +10,11 @@ use uavtrack_core::scene::StaticScene;
 use uavtrack_core::town::Building;
 use uavtrack_core::visibility::target_visibility;
 
-fn car_at(x: f32, y: f32, bodies: &mut RigidBodySet) -> Actor {
-    let attrs = sample_vehicle_attributes(&mut Rng::new(1));
-    let half = Vec3::new(2.3, 0.9, 0.75);
+/// A parked actor of `attrs`'s kind with box half extents `half`, standing on the ground.
+fn parked(attrs: Attributes, x: f32, y: f32, half: Vec3, bodies: &mut RigidBodySet) -> Actor {
     Actor {
         attrs,
-        pose: Pose4::new(x, y, 0.75, 0.0),
+        pose: Pose4::new(x, y, half.z, 0.0),
         velocity: Vec3::ZERO,
         half,
         motion: Motion::Parked,
@@ -23,17 +22,14 @@ fn car_at(x: f32, y: f32, bodies: &mut RigidBodySet) -> Actor {
     }
 }
 
+fn car_at(x: f32, y: f32, bodies: &mut RigidBodySet) -> Actor {
+    let attrs = sample_vehicle_attributes(&mut Rng::new(1));
+    parked(attrs, x, y, Vec3::new(2.3, 0.9, 0.75), bodies)
+}
+
 fn walker_at(x: f32, y: f32, bodies: &mut RigidBodySet) -> Actor {
     let attrs = sample_pedestrian_attributes(&mut Rng::new(2));
-    let half = Vec3::new(0.2, 0.3, 0.85);
-    Actor {
-        attrs,
-        pose: Pose4::new(x, y, 0.85, 0.0),
-        velocity: Vec3::ZERO,
-        half,
-        motion: Motion::Parked,
-        body: bodies.insert(RigidBodyBuilder::kinematic_position_based().build()),
-    }
+    parked(attrs, x, y, Vec3::new(0.2, 0.3, 0.85), bodies)
 }
 
 #[test]
