@@ -12,7 +12,7 @@ def test_gymnasium_checker_and_self_check():
 def test_reset_step_contract(vehicle_spec):
     env = uavtrack.TrackingEnv()
     obs, info = env.reset(options={"spec": vehicle_spec})
-    assert set(obs) == {"state", "target_pose"}
+    assert set(obs) == {"state", "target_pose", "images"}
     assert obs["state"].dtype == np.float32 and obs["state"].shape == (4,)
     assert info["instruction"] == vehicle_spec["instruction"]
     assert info["step"] == 0

@@ -102,6 +102,32 @@ def cmd_towns(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_render(args: argparse.Namespace) -> int:
+    """Writes the camera view (or a top-down map) of an episode's start as a PNG."""
+    from PIL import Image
+
+    from . import _core
+    from .specs import sample_spec
+
+    spec = sample_spec(args.town, args.seed, args.target, args.distance)
+    if args.sun_altitude is not None:
+        spec["weather"]["sun_altitude_angle"] = args.sun_altitude
+    for key in ("fog_density", "precipitation"):
+        value = getattr(args, key)
+        if value is not None:
+            spec["weather"][key] = value
+    world = _core.World(json.dumps(spec))
+    if args.topdown:
+        image = world.render_topdown(args.size)
+    else:
+        image = world.render(args.native, args.antialias)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(image).save(out)
+    print(f"wrote {out} ({image.shape[1]}x{image.shape[0]}): {spec['instruction']}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``uavtrack`` command."""
     p = argparse.ArgumentParser(prog="uavtrack", description=__doc__)
@@ -127,6 +153,21 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="directory for episodes.jsonl and summary.json")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run_expert)
+
+    v = sub.add_parser("render", help="write the camera view of an episode start as a PNG")
+    v.add_argument("--town", default="Town05")
+    v.add_argument("--seed", type=int, default=0)
+    v.add_argument("--target", default="vehicle", choices=TARGET_TYPES)
+    v.add_argument("--distance", default="suitable", choices=DISTANCES)
+    v.add_argument("--out", default="view.png")
+    v.add_argument("--native", action="store_true", help="800x600 instead of the 224x224 frame")
+    v.add_argument("--antialias", action="store_true", help="2x2 supersampling")
+    v.add_argument("--topdown", action="store_true", help="a top-down map of the town instead")
+    v.add_argument("--size", type=int, default=1024, help="side of the top-down map in pixels")
+    v.add_argument("--sun-altitude", type=float, help="override the sampled sun altitude (deg)")
+    v.add_argument("--fog-density", dest="fog_density", type=float, help="override fog (0-30)")
+    v.add_argument("--precipitation", type=float, help="override rain (0-40)")
+    v.set_defaults(func=cmd_render)
 
     t = sub.add_parser("towns", help="list the towns")
     t.set_defaults(func=cmd_towns)

@@ -32,15 +32,22 @@ def action_space() -> spaces.Box:
     return spaces.Box(low=-reach, high=reach, dtype=np.float32)
 
 
-def observation_space() -> spaces.Dict:
-    """``state`` = S_t (body-frame velocity and yaw rate) and ``target_pose`` = P_t."""
+IMAGES_SHAPE: tuple[int, int, int, int] = (4, 224, 224, 3)
+
+
+def observation_space(images: bool = True) -> spaces.Dict:
+    """The observation: ``state`` = S_t, ``target_pose`` = P_t and, with images, ``images``.
+
+    ``images`` holds the frames t-3 .. t of the policy camera (uint8, black before t = 3).
+    """
     big = np.float32(1e4)
-    return spaces.Dict(
-        {
-            "state": spaces.Box(-big, big, shape=(4,), dtype=np.float32),
-            "target_pose": spaces.Box(-big, big, shape=(4,), dtype=np.float32),
-        }
-    )
+    parts: dict[str, spaces.Space] = {
+        "state": spaces.Box(-big, big, shape=(4,), dtype=np.float32),
+        "target_pose": spaces.Box(-big, big, shape=(4,), dtype=np.float32),
+    }
+    if images:
+        parts["images"] = spaces.Box(0, 255, shape=IMAGES_SHAPE, dtype=np.uint8)
+    return spaces.Dict(parts)
 
 
 def as_actions(actions: Any, lead: tuple[int, ...] = ()) -> np.ndarray:
@@ -63,8 +70,12 @@ def as_actions(actions: Any, lead: tuple[int, ...] = ()) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.float32)
 
 
-def _obs(out: dict[str, Any]) -> dict[str, np.ndarray]:
-    return {"state": out["state"], "target_pose": out["target_pose"]}
+def _obs(out: dict[str, Any], world: _core.World) -> dict[str, np.ndarray]:
+    obs = {"state": out["state"], "target_pose": out["target_pose"]}
+    images = world.images()
+    if images is not None:
+        obs["images"] = images
+    return obs
 
 
 class TrackingEnv(gym.Env):
@@ -81,6 +92,8 @@ class TrackingEnv(gym.Env):
         target_types: Target types to sample from.
         distances: Distance categories to sample from.
         ticks_per_step: Control ticks per observation (5 at 25 Hz).
+        images: Render the camera (the ``images`` key); off, the env steps about 10x faster.
+        antialias: 2x2 supersampling of the camera frames.
         **spec_options: Passed to :func:`uavtrack.sample_spec` (horizon, tolerance, ...).
     """
 
@@ -92,9 +105,13 @@ class TrackingEnv(gym.Env):
         target_types: Sequence[str] = TARGET_TYPES,
         distances: Sequence[str] = DISTANCES,
         ticks_per_step: int = 5,
+        images: bool = True,
+        antialias: bool = False,
         **spec_options: Any,
     ) -> None:
         super().__init__()
+        self.images = bool(images)
+        self.antialias = bool(antialias)
         for t in target_types:
             if t not in TARGET_TYPES:
                 raise InvalidParameterError(f"invalid target type {t!r}; expected {TARGET_TYPES}")
@@ -109,7 +126,7 @@ class TrackingEnv(gym.Env):
         self.ticks_per_step = int(ticks_per_step)
         self.spec_options = spec_options
         self.action_space = action_space()
-        self.observation_space = observation_space()
+        self.observation_space = observation_space(self.images)
         self._world: _core.World | None = None
 
     def _sample(self) -> Spec:
@@ -127,9 +144,9 @@ class TrackingEnv(gym.Env):
         super().reset(seed=seed)
         spec = (options or {}).get("spec")
         text = spec_to_json(spec) if spec is not None else json.dumps(self._sample())
-        self._world = _core.World(text, self.ticks_per_step)
+        self._world = _core.World(text, self.ticks_per_step, self.images, self.antialias)
         out = self._world.observation()
-        return _obs(out), self._info(out)
+        return _obs(out, self._world), self._info(out)
 
     def _info(self, out: dict[str, Any]) -> dict[str, Any]:
         info = dict(out)
@@ -164,7 +181,11 @@ class TrackingEnv(gym.Env):
         out = self.world.step(as_actions(action))
         terminated = out["termination"] in ("lost", "collision")
         truncated = out["termination"] == "success"
-        return _obs(out), float(out["tracked"]), terminated, truncated, self._info(out)
+        return _obs(out, self.world), float(out["tracked"]), terminated, truncated, self._info(out)
+
+    def render_camera(self, native: bool = False) -> np.ndarray:
+        """The camera view now: uint8 [224, 224, 3], or [600, 800, 3] with `native`."""
+        return self.world.render(native, self.antialias)
 
     def expert_action(self, mode: str = "expert") -> np.ndarray:
         """The privileged expert's chunk (``"expert"`` or ``"perturbed"``)."""
@@ -184,15 +205,27 @@ class VecEnv:
         specs: One spec per world.
         threads: Rayon worker threads; 0 uses all cores. Results do not depend on it.
         ticks_per_step: Control ticks per observation.
+        images: Render every world's camera after each step (in parallel, GIL released).
     """
 
-    def __init__(self, specs: Sequence[Spec | str], threads: int = 0, ticks_per_step: int = 5):
+    def __init__(
+        self,
+        specs: Sequence[Spec | str],
+        threads: int = 0,
+        ticks_per_step: int = 5,
+        images: bool = False,
+    ):
         if len(specs) == 0:
             raise InvalidParameterError("VecEnv needs at least one spec")
-        self._world = _core.VecWorld([spec_to_json(s) for s in specs], threads, ticks_per_step)
+        texts = [spec_to_json(s) for s in specs]
+        self._world = _core.VecWorld(texts, threads, ticks_per_step, images)
         self.num_envs = len(specs)
         self.single_action_space = action_space()
-        self.single_observation_space = observation_space()
+        self.single_observation_space = observation_space(images)
+
+    def images(self) -> np.ndarray | None:
+        """Every world's frame history, uint8 ``(N, 4, 224, 224, 3)`` (None without images)."""
+        return self._world.images()
 
     def observation(self) -> dict[str, Any]:
         """The latest outputs of all worlds, stacked."""

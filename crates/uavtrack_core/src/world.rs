@@ -5,7 +5,11 @@ use crate::actors::{Actor, Actors};
 use crate::episode::{episode_actors, EpisodeSpec};
 use crate::error::{CoreError, Result};
 use crate::expert::{Expert, ExpertMode};
+use crate::feed::CameraFeed;
 use crate::geometry::{relative_pose, CameraModel, Pose4};
+use crate::render::{
+    render_camera, render_topdown, static_mesh, topdown_markers, Frame, RenderOptions, Scene,
+};
 use crate::rng::Rng;
 use crate::scoring::{EpisodeResult, EpisodeScorer, StepScore, Termination};
 use crate::town::Town;
@@ -28,6 +32,10 @@ pub struct WorldConfig {
     pub ticks_per_step: usize,
     pub camera: CameraModel,
     pub limits: UavLimits,
+    /// Render the policy's camera feed after every step (4-frame history).
+    pub images: bool,
+    /// 2x2 supersampling of the feed.
+    pub antialias: bool,
 }
 
 impl Default for WorldConfig {
@@ -37,6 +45,8 @@ impl Default for WorldConfig {
             ticks_per_step: 5,
             camera: CameraModel::default(),
             limits: UavLimits::default(),
+            images: false,
+            antialias: false,
         }
     }
 }
@@ -79,6 +89,8 @@ pub struct StepOutput {
     pub collision: Option<CollisionKind>,
     pub uav: Pose4,
     pub target_world: Pose4,
+    /// The target's visible-pixel fraction in the rendered frame (when images are on).
+    pub pixel_visible_fraction: Option<f32>,
 }
 
 impl StepOutput {
@@ -104,6 +116,7 @@ pub struct World {
     pub scorer: EpisodeScorer,
     traffic: Rng,
     expert: Expert,
+    feed: Option<CameraFeed>,
     last: StepOutput,
 }
 
@@ -125,6 +138,15 @@ impl World {
             actors,
             config,
             expert,
+            feed: config.images.then(|| {
+                CameraFeed::new(
+                    &config.camera,
+                    RenderOptions {
+                        antialias: config.antialias,
+                        ..RenderOptions::default()
+                    },
+                )
+            }),
             last: StepOutput::default(),
             spec,
         };
@@ -141,6 +163,7 @@ impl World {
             tracked: v.in_fov && v.visible_fraction > 0.0 && in_range,
             consecutive_misses: 0,
         };
+        world.capture();
         world.last = world.observe(preview, v);
         Ok(world)
     }
@@ -155,6 +178,67 @@ impl World {
 
     pub fn done(&self) -> bool {
         self.scorer.done()
+    }
+
+    /// Renders the newest frame of the camera feed (when images are on).
+    fn capture(&mut self) {
+        if let Some(feed) = &mut self.feed {
+            let seed = self.spec.seed ^ u64::from(self.scorer.steps).wrapping_mul(0x9E37_79B9);
+            feed.capture(
+                &self.town,
+                &self.actors.list,
+                self.spec.target,
+                &self.spec.weather,
+                &self.config.camera,
+                &self.uav.pose,
+                seed,
+            );
+        }
+    }
+
+    /// The policy's 4-frame history (t-3 .. t), uint8 [4, 224, 224, 3] flattened.
+    pub fn images(&self) -> Option<&[u8]> {
+        self.feed.as_ref().map(|f| f.images())
+    }
+
+    /// Renders the camera view now (any size and options), without touching the feed.
+    pub fn render(&self, opts: &RenderOptions) -> Frame {
+        let mesh = static_mesh(&self.town);
+        let scene = Scene {
+            mesh: &mesh,
+            bounds: self.town.bounds,
+            actors: &self.actors.list,
+            weather: &self.spec.weather,
+            overlay: None,
+            frame_seed: self.spec.seed,
+        };
+        render_camera(&scene, &self.config.camera, &self.uav.pose, opts)
+    }
+
+    /// A top-down map of the town (north up, `size` pixels square) with the actors, the target
+    /// ringed and the UAV as an arrow.
+    pub fn render_topdown(&self, size: usize) -> Frame {
+        let mesh = static_mesh(&self.town);
+        let b = self.town.bounds;
+        let metres_per_px = (b[2] - b[0]).max(b[3] - b[1]) / size as f32;
+        let markers = topdown_markers(
+            &self.uav.pose,
+            &self.target().pose,
+            (metres_per_px * 4.0).max(1.0),
+        );
+        let noon = crate::episode::Weather {
+            sun_altitude_angle: 75.0,
+            ..Default::default()
+        };
+        let scene = Scene {
+            mesh: &mesh,
+            bounds: b,
+            actors: &self.actors.list,
+            weather: &noon,
+            overlay: Some(&markers),
+            frame_seed: 0,
+        };
+        render_topdown(&scene, size)
     }
 
     fn visibility(&self) -> Visibility {
@@ -179,6 +263,7 @@ impl World {
             collision: self.uav.collision,
             uav: self.uav.pose,
             target_world: t.pose,
+            pixel_visible_fraction: self.feed.as_ref().map(|f| f.pixel_fraction),
         }
     }
 
@@ -237,6 +322,7 @@ impl World {
             distance,
             self.uav.collision.is_some(),
         );
+        self.capture();
         self.last = self.observe(score, vis);
         Ok(self.last)
     }

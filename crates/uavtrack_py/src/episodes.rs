@@ -114,8 +114,13 @@ pub fn run_builtin(
             .iter()
             .map(|s| EpisodeSpec::from_json(s))
             .collect::<Result<Vec<_>>>()?;
-        config(ticks_per_step).validate()?;
-        let results = run_episodes(&specs, policy, &config(ticks_per_step), threads)?;
+        config(ticks_per_step, false, false).validate()?;
+        let results = run_episodes(
+            &specs,
+            policy,
+            &config(ticks_per_step, false, false),
+            threads,
+        )?;
         Ok(results
             .iter()
             .map(|r| serde_json::to_string(r).unwrap_or_default())
@@ -237,4 +242,38 @@ pub fn camera_model(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 #[pyfunction]
 pub fn relative_pose(uav: [f32; 4], target: [f32; 4]) -> [f32; 4] {
     uavtrack_core::geometry::relative_pose(&pose_of(uav), &pose_of(target))
+}
+
+/// Benchmark helper: renders the start view of `spec_json` `frames` times, frame-parallel on
+/// `threads` threads, and returns the elapsed seconds (the renderer's throughput, measured
+/// without Python in the loop).
+#[pyfunction]
+#[pyo3(signature = (spec_json, frames, native = false, threads = 0))]
+pub fn benchmark_render(
+    py: Python<'_>,
+    spec_json: &str,
+    frames: usize,
+    native: bool,
+    threads: usize,
+) -> PyResult<f64> {
+    use rayon::prelude::*;
+    enter_core(py, || {
+        let world = uavtrack_core::world::World::new(
+            EpisodeSpec::from_json(spec_json)?,
+            config(5, false, false),
+        )?;
+        let opts = uavtrack_core::render::RenderOptions {
+            native,
+            ..Default::default()
+        };
+        world.render(&opts); // warm the static mesh cache
+        let pool = uavtrack_core::runner::pool(threads)?;
+        let t0 = std::time::Instant::now();
+        pool.install(|| {
+            (0..frames)
+                .into_par_iter()
+                .for_each(|_| drop(std::hint::black_box(world.render(&opts))))
+        });
+        Ok(t0.elapsed().as_secs_f64())
+    })
 }

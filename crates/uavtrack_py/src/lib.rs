@@ -31,5 +31,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(episodes::project_points, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::camera_model, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::relative_pose, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::benchmark_render, m)?)?;
     Ok(())
 }

@@ -3,7 +3,7 @@
 use crate::convert::{chunks_from, pose4};
 use crate::gil::enter_core;
 use crate::world::{config, parse_mode};
-use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArray5, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use uavtrack_core::episode::EpisodeSpec;
@@ -65,19 +65,20 @@ fn outputs_to_dict<'py>(py: Python<'py>, outs: &[StepOutput]) -> PyResult<Bound<
 #[pymethods]
 impl PyVecWorld {
     #[new]
-    #[pyo3(signature = (spec_jsons, threads = 0, ticks_per_step = 5))]
+    #[pyo3(signature = (spec_jsons, threads = 0, ticks_per_step = 5, images = false))]
     fn new(
         py: Python<'_>,
         spec_jsons: Vec<String>,
         threads: usize,
         ticks_per_step: usize,
+        images: bool,
     ) -> PyResult<Self> {
         let inner = enter_core(py, || {
             let specs = spec_jsons
                 .iter()
                 .map(|s| EpisodeSpec::from_json(s))
                 .collect::<Result<Vec<_>, _>>()?;
-            VecWorld::new(specs, config(ticks_per_step), threads)
+            VecWorld::new(specs, config(ticks_per_step, images, false), threads)
         })?;
         Ok(Self { inner })
     }
@@ -132,6 +133,20 @@ impl PyVecWorld {
     fn observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let outs: Vec<StepOutput> = self.inner.worlds.iter().map(|w| *w.last()).collect();
         outputs_to_dict(py, &outs)
+    }
+
+    /// All worlds' frame histories, uint8 [N, 4, 224, 224, 3], or None without images.
+    fn images<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray5<u8>>>> {
+        let n = self.inner.len();
+        let mut flat = Vec::new();
+        for w in &self.inner.worlds {
+            match w.images() {
+                Some(f) => flat.extend_from_slice(f),
+                None => return Ok(None),
+            }
+        }
+        let s = self.inner.worlds[0].config.camera.policy_size as usize;
+        Ok(Some(PyArray1::from_vec(py, flat).reshape([n, 4, s, s, 3])?))
     }
 
     fn results_json(&self) -> Vec<String> {

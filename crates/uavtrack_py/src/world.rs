@@ -3,11 +3,12 @@
 use crate::convert::{chunk_to_py, chunks_from, step_to_dict};
 use crate::errors::IntoPyResult;
 use crate::gil::enter_core;
-use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use uavtrack_core::episode::EpisodeSpec;
 use uavtrack_core::expert::ExpertMode;
+use uavtrack_core::render::{Frame, RenderOptions};
 use uavtrack_core::world::{World, WorldConfig};
 
 pub fn parse_mode(py: Python<'_>, mode: &str) -> PyResult<ExpertMode> {
@@ -23,11 +24,19 @@ pub fn parse_mode(py: Python<'_>, mode: &str) -> PyResult<ExpertMode> {
     }
 }
 
-pub fn config(ticks_per_step: usize) -> WorldConfig {
+pub fn config(ticks_per_step: usize, images: bool, antialias: bool) -> WorldConfig {
     WorldConfig {
         ticks_per_step,
+        images,
+        antialias,
         ..WorldConfig::default()
     }
+}
+
+/// A frame's RGB as a numpy uint8 [H, W, 3] array that takes over the buffer (no copy).
+pub fn rgb_to_py(py: Python<'_>, f: Frame) -> PyResult<Bound<'_, PyArray3<u8>>> {
+    let (h, w) = (f.height, f.width);
+    PyArray1::from_vec(py, f.rgb).reshape([h, w, 3])
 }
 
 #[pyclass(name = "World", module = "uavtrack._core")]
@@ -38,12 +47,103 @@ pub struct PyWorld {
 #[pymethods]
 impl PyWorld {
     #[new]
-    #[pyo3(signature = (spec_json, ticks_per_step = 5))]
-    fn new(py: Python<'_>, spec_json: &str, ticks_per_step: usize) -> PyResult<Self> {
+    #[pyo3(signature = (spec_json, ticks_per_step = 5, images = false, antialias = false))]
+    fn new(
+        py: Python<'_>,
+        spec_json: &str,
+        ticks_per_step: usize,
+        images: bool,
+        antialias: bool,
+    ) -> PyResult<Self> {
         let inner = enter_core(py, || {
-            World::new(EpisodeSpec::from_json(spec_json)?, config(ticks_per_step))
+            World::new(
+                EpisodeSpec::from_json(spec_json)?,
+                config(ticks_per_step, images, antialias),
+            )
         })?;
         Ok(Self { inner })
+    }
+
+    /// The policy's frame history, uint8 [4, 224, 224, 3] (t-3 .. t), or None without images.
+    fn images<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray4<u8>>>> {
+        let Some(frames) = self.inner.images() else {
+            return Ok(None);
+        };
+        let s = self.inner.config.camera.policy_size as usize;
+        Ok(Some(
+            PyArray1::from_slice(py, frames).reshape([4, s, s, 3])?,
+        ))
+    }
+
+    /// Renders the camera now: the 224x224 policy frame, or the 800x600 native frame.
+    #[pyo3(signature = (native = false, antialias = false))]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        native: bool,
+        antialias: bool,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let world = &self.inner;
+        let opts = RenderOptions {
+            native,
+            antialias,
+            bands: 2,
+            ..RenderOptions::default()
+        };
+        let frame = enter_core(py, || Ok(world.render(&opts)))?;
+        rgb_to_py(py, frame)
+    }
+
+    /// Renders the camera now with its buffers: `rgb` [H, W, 3] uint8, `depth` [H, W] float32
+    /// (metres along the optical axis, inf for sky and padding), `ids` [H, W] uint32
+    /// (0 = scene, actor index + 1).
+    #[pyo3(signature = (native = false, antialias = false))]
+    fn render_buffers<'py>(
+        &self,
+        py: Python<'py>,
+        native: bool,
+        antialias: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let world = &self.inner;
+        let opts = RenderOptions {
+            native,
+            antialias,
+            bands: 2,
+            ..RenderOptions::default()
+        };
+        let mut frame = enter_core(py, || Ok(world.render(&opts)))?;
+        let (h, w) = (frame.height, frame.width);
+        let d = PyDict::new(py);
+        d.set_item(
+            "depth",
+            PyArray1::from_vec(py, std::mem::take(&mut frame.depth)).reshape([h, w])?,
+        )?;
+        d.set_item(
+            "ids",
+            PyArray1::from_vec(py, std::mem::take(&mut frame.ids)).reshape([h, w])?,
+        )?;
+        d.set_item("rgb", rgb_to_py(py, frame)?)?;
+        Ok(d)
+    }
+
+    /// A top-down map of the town with the actors, the target (ringed) and the UAV (arrow).
+    #[pyo3(signature = (size = 1024))]
+    fn render_topdown<'py>(
+        &self,
+        py: Python<'py>,
+        size: usize,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        if !(64..=8192).contains(&size) {
+            return Err(uavtrack_core::CoreError::InvalidParameter {
+                name: "size".into(),
+                got: size.to_string(),
+                expected: "a side in [64, 8192] pixels".into(),
+            })
+            .py_err(py);
+        }
+        let world = &self.inner;
+        let frame = enter_core(py, || Ok(world.render_topdown(size)))?;
+        rgb_to_py(py, frame)
     }
 
     /// Executes an action chunk (float32 [25, 4]); returns the step's output dict.

@@ -1,0 +1,74 @@
+//! The policy's camera feed: the last four 224x224 frames (t-3 .. t, black before the episode
+//! had four), rendered after every step, and the target's visible-pixel fraction from the
+//! instance-id buffer.
+
+use crate::actors::Actor;
+use crate::episode::Weather;
+use crate::geometry::{CameraModel, Pose4};
+use crate::render::{render_camera, solo_coverage, static_mesh, RenderOptions, Scene};
+use crate::town::Town;
+
+/// Frames in the policy's history.
+pub const HISTORY: usize = 4;
+
+#[derive(Clone, Debug)]
+pub struct CameraFeed {
+    frame_len: usize,
+    /// `HISTORY` frames, oldest first, uint8 HWC each.
+    frames: Vec<u8>,
+    /// Visible target pixels over the pixels the target covers when drawn alone (0 if it
+    /// covers none).
+    pub pixel_fraction: f32,
+    pub options: RenderOptions,
+}
+
+impl CameraFeed {
+    pub fn new(camera: &CameraModel, options: RenderOptions) -> Self {
+        let s = camera.policy_size as usize;
+        let frame_len = s * s * 3;
+        Self {
+            frame_len,
+            frames: vec![0; HISTORY * frame_len],
+            pixel_fraction: 0.0,
+            options,
+        }
+    }
+
+    /// Renders the current view and makes it the newest frame.
+    #[allow(clippy::too_many_arguments)]
+    pub fn capture(
+        &mut self,
+        town: &Town,
+        actors: &[Actor],
+        target: usize,
+        weather: &Weather,
+        camera: &CameraModel,
+        uav: &Pose4,
+        frame_seed: u64,
+    ) {
+        let mesh = static_mesh(town);
+        let scene = Scene {
+            mesh: &mesh,
+            bounds: town.bounds,
+            actors,
+            weather,
+            overlay: None,
+            frame_seed,
+        };
+        let frame = render_camera(&scene, camera, uav, &self.options);
+        self.frames.copy_within(self.frame_len.., 0);
+        let newest = (HISTORY - 1) * self.frame_len;
+        self.frames[newest..].copy_from_slice(&frame.rgb);
+        let alone = solo_coverage(&actors[target], target, camera, uav, &self.options);
+        self.pixel_fraction = if alone == 0 {
+            0.0
+        } else {
+            (frame.pixels_of(target) as f32 / alone as f32).min(1.0)
+        };
+    }
+
+    /// The history, `HISTORY` frames of `policy_size` x `policy_size` x 3, oldest first.
+    pub fn images(&self) -> &[u8] {
+        &self.frames
+    }
+}

@@ -1,0 +1,273 @@
+//! Light and weather: sun direction and colour, ambient by sun altitude (night below 0 deg),
+//! sky with the sun disc, the analytic ground plane, fog by density and distance, rain and
+//! wetness. Everything is a pure function of the weather and the frame seed.
+
+use super::raster::View;
+use super::Frame;
+use crate::episode::Weather;
+use crate::geometry::Vec3;
+
+fn smoothstep(a: f32, b: f32, x: f32) -> f32 {
+    let t = ((x - a) / (b - a)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
+}
+
+pub struct Lighting {
+    /// Unit vector toward the sun.
+    pub sun: Vec3,
+    /// 0 at night, 1 in full day.
+    pub day: f32,
+    pub ambient: f32,
+    pub diffuse: f32,
+    pub sun_color: [f32; 3],
+    pub sky_zenith: [f32; 3],
+    pub sky_horizon: [f32; 3],
+    pub fog_color: [f32; 3],
+    /// Fog extinction per metre beyond `fog_start`.
+    pub fog_k: f32,
+    pub fog_start: f32,
+    /// Rain strength in [0, 1].
+    pub rain: f32,
+    /// Multiplier on ground colours for wet roads and puddles.
+    pub wet_darkening: f32,
+}
+
+impl Lighting {
+    pub fn new(w: &Weather) -> Self {
+        let alt = w.sun_altitude_angle.to_radians();
+        let az = w.sun_azimuth_angle.to_radians();
+        let sun = Vec3::new(alt.cos() * az.cos(), alt.cos() * az.sin(), alt.sin());
+        let day = smoothstep(-3.0, 12.0, w.sun_altitude_angle);
+        let cloud = w.cloudiness / 100.0;
+        let rain = w.precipitation / 100.0;
+        // Low sun is warm; clouds and rain flatten the light.
+        let warm = 1.0 - smoothstep(3.0, 25.0, w.sun_altitude_angle);
+        let sun_color = mix([1.0, 0.98, 0.95], [1.0, 0.72, 0.48], warm * day);
+        let ambient = (0.07 + 0.38 * day) * (1.0 - 0.1 * cloud);
+        let diffuse = 0.62 * day * (1.0 - 0.55 * cloud - 0.4 * rain).max(0.1);
+        let day_zenith = mix([0.28, 0.5, 0.86], [0.55, 0.58, 0.62], cloud + rain);
+        let day_horizon = mix([0.72, 0.8, 0.9], [0.68, 0.69, 0.7], cloud + rain);
+        let night_sky = [0.012, 0.016, 0.04];
+        let mut sky_horizon = mix(night_sky, day_horizon, day);
+        let dusk = warm * smoothstep(-4.0, 2.0, w.sun_altitude_angle) * (1.0 - 0.6 * cloud);
+        sky_horizon = mix(sky_horizon, [0.95, 0.55, 0.3], 0.55 * dusk);
+        let sky_zenith = mix(night_sky, day_zenith, day);
+        let fog_color = mix(
+            [0.04, 0.045, 0.06],
+            mix(sky_horizon, [0.75, 0.76, 0.78], 0.5),
+            day.max(0.05),
+        );
+        Self {
+            sun,
+            day,
+            ambient,
+            diffuse,
+            sun_color,
+            sky_zenith,
+            sky_horizon,
+            fog_color,
+            fog_k: w.fog_density / 100.0 * 0.04,
+            fog_start: w.fog_distance * 0.25,
+            rain,
+            wet_darkening: 1.0 - 0.035 * w.wetness - 0.012 * w.precipitation_deposits,
+        }
+    }
+
+    pub fn is_night(&self) -> bool {
+        self.day < 0.35
+    }
+
+    /// Brightness of a face with `normal`: ambient plus the sun's Lambert term.
+    pub fn lambert(&self, normal: Vec3) -> f32 {
+        // Faces turned away still get some sky light from above.
+        let sky = 0.5 + 0.5 * normal.z;
+        self.ambient * (0.7 + 0.3 * sky) + self.diffuse * normal.dot(self.sun).max(0.0)
+    }
+
+    /// Fog amount in [0, 0.95] at distance `d` along the ray.
+    fn fog(&self, d: f32) -> f32 {
+        let haze = 1.0 - (-d / 900.0).exp();
+        let fog = if d > self.fog_start {
+            1.0 - (-(d - self.fog_start) * self.fog_k).exp()
+        } else {
+            0.0
+        };
+        (haze * 0.35 + fog).min(0.95)
+    }
+
+    /// The sky's colour at elevation sine `z` (0 at the horizon, 1 at the zenith).
+    fn gradient(&self, z: f32) -> [f32; 3] {
+        mix(self.sky_horizon, self.sky_zenith, z.max(0.0).sqrt())
+    }
+
+    fn sky(&self, dir: Vec3) -> [f32; 3] {
+        let mut c = self.gradient(dir.z);
+        let s = dir.dot(self.sun);
+        if self.sun.z > -0.05 {
+            // The sun disc and its glow.
+            let glow = ((s - 0.96) / 0.04).clamp(0.0, 1.0).powi(3) * 0.4 * (1.0 - self.rain);
+            let disc = if s > 0.9995 { 1.0 } else { 0.0 };
+            let t = (glow + disc).min(1.0);
+            c = mix(c, [1.0, 0.95, 0.85], t);
+        }
+        c
+    }
+
+    /// Sky and ground where nothing was drawn; fog and rain everywhere. Rows are processed in
+    /// `bands` parallel groups.
+    pub fn finish(
+        &self,
+        view: &View,
+        frame: &mut Frame,
+        frame_seed: u64,
+        bounds: [f32; 4],
+        bands: usize,
+    ) {
+        let w = frame.width;
+        // Fog by distance, tabulated per metre as an 8-bit blend weight, once per frame.
+        let fog_lut: Vec<u16> = (0..FOG_LUT)
+            .map(|d| (self.fog(d as f32) * 256.0) as u16)
+            .collect();
+        // Ray length per unit optical depth: sqrt(1 + u^2 + v^2), u per column, v per row.
+        let u2: Vec<f32> = (0..w)
+            .map(|x| ((x as f32 + 0.5 - view.cx) / view.fx).powi(2))
+            .collect();
+        let ctx = FinishCtx {
+            light: self,
+            view,
+            fog_lut,
+            u2,
+            frame_seed,
+            bounds,
+        };
+        let rows_per = frame.height.div_ceil(bands.max(1)).max(1);
+        if bands <= 1 {
+            ctx.rows(0, &mut frame.rgb, &mut frame.depth, w);
+        } else {
+            use rayon::prelude::*;
+            frame
+                .rgb
+                .par_chunks_mut(rows_per * w * 3)
+                .zip(frame.depth.par_chunks_mut(rows_per * w))
+                .enumerate()
+                .for_each(|(i, (rgb, depth))| ctx.rows(i * rows_per, rgb, depth, w));
+        }
+    }
+}
+
+struct FinishCtx<'a> {
+    light: &'a Lighting,
+    view: &'a View,
+    fog_lut: Vec<u16>,
+    u2: Vec<f32>,
+    frame_seed: u64,
+    bounds: [f32; 4],
+}
+
+fn blend(c: [u8; 3], to: [u8; 3], wgt: u16) -> [u8; 3] {
+    let (a, b) = (256 - u32::from(wgt), u32::from(wgt));
+    [
+        ((u32::from(c[0]) * a + u32::from(to[0]) * b) >> 8) as u8,
+        ((u32::from(c[1]) * a + u32::from(to[1]) * b) >> 8) as u8,
+        ((u32::from(c[2]) * a + u32::from(to[2]) * b) >> 8) as u8,
+    ]
+}
+
+fn u8c(c: [f32; 3]) -> [u8; 3] {
+    [
+        (c[0].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
+        (c[1].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
+        (c[2].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
+    ]
+}
+
+impl FinishCtx<'_> {
+    /// Rows `y0..` of the frame (`rgb` and `depth` hold exactly those rows).
+    fn rows(&self, y0: usize, rgb: &mut [u8], depth: &mut [f32], w: usize) {
+        let l = self.light;
+        let view = self.view;
+        let rot = &view.cam.rot;
+        let o = view.cam.origin;
+        let d0 = rot.apply_inverse(Vec3::new(-view.cx / view.fx, -view.cy / view.fy, 1.0));
+        let dx = rot.apply_inverse(Vec3::new(1.0 / view.fx, 0.0, 0.0));
+        let dy = rot.apply_inverse(Vec3::new(0.0, 1.0 / view.fy, 0.0));
+        let b = self.bounds;
+        let g = l.lambert(Vec3::new(0.0, 0.0, 1.0)) * l.wet_darkening;
+        let lot = u8c([0.4 * g, 0.43 * g, 0.34 * g]);
+        let grass = u8c([0.3 * g, 0.38 * g, 0.2 * g]);
+        let fog_c = u8c(l.fog_color);
+        let rain_w = (0.35 * l.rain * 256.0) as u16;
+        // The sky gradient by elevation, tabulated; the sun is added only near its direction.
+        let sky_lut: Vec<[u8; 3]> = (0..SKY_LUT)
+            .map(|i| u8c(l.gradient(i as f32 / (SKY_LUT - 1) as f32)))
+            .collect();
+        // Streak probability out of 1024 (the top ten bits of a hash).
+        let streak_cut = (l.rain * 14.3) as u64;
+        let streak_c = [204, 209, 217];
+        let seed = self.frame_seed as u32 ^ (self.frame_seed >> 32) as u32;
+        let lut = &self.fog_lut;
+        let fog = |d: f32| lut[(d.max(0.0) as usize).min(FOG_LUT - 1)];
+        for (r, (rgb_row, depth_row)) in rgb
+            .chunks_exact_mut(3 * w)
+            .zip(depth.chunks_exact_mut(w))
+            .enumerate()
+        {
+            let y = y0 + r;
+            let v2 = ((y as f32 + 0.5 - view.cy) / view.fy).powi(2);
+            let mut here = d0 + dx * 0.5 + dy * (y as f32 + 0.5);
+            let pixels = rgb_row
+                .chunks_exact_mut(3)
+                .zip(depth_row.iter_mut())
+                .zip(self.u2.iter());
+            for (x, ((px, z), u2)) in pixels.enumerate() {
+                let len = (1.0 + v2 + u2).sqrt();
+                let mut c = if z.is_finite() {
+                    blend([px[0], px[1], px[2]], fog_c, fog(*z * len))
+                } else if here.z < -1e-4 && o.z > 0.0 {
+                    // The ground plane: lots inside the town, fields beyond.
+                    let t = -o.z / here.z;
+                    let (gx, gy) = (o.x + here.x * t, o.y + here.y * t);
+                    let inside = gx > b[0] && gx < b[2] && gy > b[1] && gy < b[3];
+                    *z = t;
+                    blend(if inside { lot } else { grass }, fog_c, fog(t * len))
+                } else {
+                    let d = here / len;
+                    if d.dot(l.sun) > 0.96 {
+                        u8c(l.sky(d))
+                    } else {
+                        sky_lut[((d.z.max(0.0)) * (SKY_LUT - 1) as f32) as usize]
+                    }
+                };
+                here += dx;
+                if rain_w > 0 {
+                    // Rain: lower contrast toward grey, and thin streaks 8 pixels long.
+                    let grey = ((u32::from(c[0]) + u32::from(c[1]) + u32::from(c[2])) / 3) as u8;
+                    c = blend(c, [grey; 3], rain_w);
+                    let h = hash32(x as u32, (y as u32 + 7 * x as u32) >> 3, seed);
+                    if u64::from(h >> 22) < streak_cut {
+                        c = blend(c, streak_c, 90);
+                    }
+                }
+                px.copy_from_slice(&c);
+            }
+        }
+    }
+}
+
+const FOG_LUT: usize = 2048;
+const SKY_LUT: usize = 256;
+
+fn hash32(a: u32, b: u32, seed: u32) -> u32 {
+    let mut h = a.wrapping_mul(0x9E37_79B1) ^ b.wrapping_mul(0x85EB_CA77) ^ seed;
+    h ^= h >> 15;
+    h = h.wrapping_mul(0x2C1B_3C6D);
+    h ^ (h >> 13)
+}

@@ -1,0 +1,636 @@
+//! The camera: a CPU software renderer of what the UAV's forward camera sees.
+//!
+//! The town's static triangles are built once per town and culled by chunk; the actors'
+//! figures are built per frame. Triangles are flat-shaded by the sun (directional + ambient),
+//! rasterized with a z-buffer in parallel bands, then sky, fog, rain and night are applied per
+//! pixel. The same world state and weather give the same image, bit for bit.
+
+pub mod light;
+pub mod mesh;
+pub mod raster;
+
+use crate::actors::Actor;
+use crate::episode::Weather;
+use crate::geometry::{CameraModel, CameraPose, Pose4, Rotation3, Vec3};
+use crate::town::Town;
+use light::Lighting;
+use mesh::{
+    actor_mesh, Mesh, StaticMesh, Tri, ALWAYS_LIT, DETAIL, GROUND, LIT_AT_NIGHT, NIGHT_ONLY,
+};
+use raster::{fill, Buffers, ScreenTri, View};
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// What to render and how.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// The 800x600 native frame instead of the 224x224 letterboxed policy frame.
+    pub native: bool,
+    /// 2x2 supersampling.
+    pub antialias: bool,
+    /// Row bands filled in parallel (1 = single-threaded).
+    pub bands: usize,
+    /// Farthest distance drawn (metres).
+    pub far: f32,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            native: false,
+            antialias: false,
+            bands: 1,
+            far: 220.0,
+        }
+    }
+}
+
+/// A rendered frame: RGB uint8 HWC, plus depth (metres along the optical axis, infinity for sky)
+/// and instance ids (0 = scene, actor index + 1), all at the frame's full size.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<u8>,
+    pub depth: Vec<f32>,
+    pub ids: Vec<u32>,
+}
+
+impl Frame {
+    /// Number of pixels showing actor `index`.
+    pub fn pixels_of(&self, index: usize) -> usize {
+        let id = index as u32 + 1;
+        self.ids.iter().filter(|&&i| i == id).count()
+    }
+}
+
+/// The static mesh of a town, built once per process.
+pub fn static_mesh(town: &Town) -> Arc<StaticMesh> {
+    type Cache = Mutex<Vec<(String, Arc<StaticMesh>)>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+    if let Some((_, m)) = cache
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .iter()
+        .find(|(n, _)| *n == town.name)
+    {
+        return m.clone();
+    }
+    let mesh = Arc::new(StaticMesh::build(town));
+    let mut guard = cache.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, m)) = guard.iter().find(|(n, _)| *n == town.name) {
+        return m.clone();
+    }
+    guard.push((town.name.clone(), mesh.clone()));
+    mesh
+}
+
+/// Frustum planes (inward normals) of a view, for culling chunks and actors.
+struct Frustum {
+    planes: [(Vec3, f32); 5],
+}
+
+impl Frustum {
+    fn new(view: &View) -> Self {
+        let cam = &view.cam;
+        let dir = |x: f32, y: f32| {
+            cam.rot.apply_inverse(Vec3::new(
+                (x - view.cx) / view.fx,
+                (y - view.cy) / view.fy,
+                1.0,
+            ))
+        };
+        let o = cam.origin;
+        let (w, h) = (view.width as f32, view.height as f32);
+        let corners = [dir(0.0, 0.0), dir(w, 0.0), dir(w, h), dir(0.0, h)];
+        let forward = cam.rot.apply_inverse(Vec3::new(0.0, 0.0, 1.0));
+        let mut planes = [(forward, forward.dot(o) + view.near); 5];
+        for i in 0..4 {
+            let n = corners[i].cross(corners[(i + 1) % 4]).normalize();
+            planes[i + 1] = (n, n.dot(o));
+        }
+        Self { planes }
+    }
+
+    fn sphere_visible(&self, c: Vec3, r: f32) -> bool {
+        self.planes.iter().all(|(n, d)| n.dot(c) - d >= -r)
+    }
+
+    fn box_visible(&self, min: Vec3, max: Vec3) -> bool {
+        self.planes.iter().all(|(n, d)| {
+            let p = Vec3::new(
+                if n.x >= 0.0 { max.x } else { min.x },
+                if n.y >= 0.0 { max.y } else { min.y },
+                if n.z >= 0.0 { max.z } else { min.z },
+            );
+            n.dot(p) - d >= 0.0
+        })
+    }
+}
+
+fn to_u8(c: [f32; 3]) -> [u8; 3] {
+    [
+        (c[0].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
+        (c[1].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
+        (c[2].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
+    ]
+}
+
+/// Everything a frame is drawn from.
+pub struct Scene<'a> {
+    pub mesh: &'a StaticMesh,
+    /// The town's extent (x0, y0, x1, y1): ground inside is paved lots, outside fields.
+    pub bounds: [f32; 4],
+    pub actors: &'a [Actor],
+    pub weather: &'a Weather,
+    /// Extra triangles drawn as they are (markers in the top-down map).
+    pub overlay: Option<&'a Mesh>,
+    /// Varies the rain streaks from frame to frame (deterministically).
+    pub frame_seed: u64,
+}
+
+/// Renders the forward camera of a UAV at `uav`.
+pub fn render_camera(
+    scene: &Scene<'_>,
+    camera: &CameraModel,
+    uav: &Pose4,
+    opts: &RenderOptions,
+) -> Frame {
+    let ss = if opts.antialias { 2 } else { 1 };
+    let (fw, fh, content_w, content_h, offset_y) = layout(camera, opts);
+    let view = camera_view(camera, uav, opts);
+    let content = draw(scene, &view, opts.bands);
+    let content = if ss > 1 {
+        downsample(&content, ss)
+    } else {
+        content
+    };
+    // Zero padding above and below the content (the letterbox); depth there is "nothing".
+    let mut frame = Frame {
+        width: fw,
+        height: fh,
+        rgb: vec![0; fw * fh * 3],
+        depth: vec![f32::INFINITY; fw * fh],
+        ids: vec![0; fw * fh],
+    };
+    let start = offset_y * fw;
+    frame.rgb[start * 3..(start + content_w * content_h) * 3].copy_from_slice(&content.rgb);
+    frame.depth[start..start + content_w * content_h].copy_from_slice(&content.depth);
+    frame.ids[start..start + content_w * content_h].copy_from_slice(&content.ids);
+    frame
+}
+
+/// (frame width, frame height, content width, content height, content row offset): the
+/// native frame, or the policy frame scaled by its larger side and padded in height.
+fn layout(camera: &CameraModel, opts: &RenderOptions) -> (usize, usize, usize, usize, usize) {
+    if opts.native {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        (w, h, w, h, 0)
+    } else {
+        let (cw, ch) = camera.letterbox_content();
+        let (_, oy) = camera.letterbox_offset();
+        let s = camera.policy_size as usize;
+        (s, s, cw as usize, ch as usize, oy as usize)
+    }
+}
+
+/// The pinhole view of the content area (supersampled when antialiasing).
+fn camera_view(camera: &CameraModel, uav: &Pose4, opts: &RenderOptions) -> View {
+    let ss = if opts.antialias { 2 } else { 1 };
+    let (_, _, cw, ch, _) = layout(camera, opts);
+    let f = camera.focal() * (cw as f32 / camera.width as f32) * ss as f32;
+    View {
+        cam: camera.pose(uav),
+        fx: f,
+        fy: f,
+        cx: (cw * ss) as f32 * 0.5,
+        cy: (ch * ss) as f32 * 0.5,
+        width: cw * ss,
+        height: ch * ss,
+        near: 0.05,
+        far: opts.far,
+    }
+}
+
+/// Pixels actor `index` covers in the camera frame when drawn alone (no occluders).
+pub fn solo_coverage(
+    actor: &Actor,
+    index: usize,
+    camera: &CameraModel,
+    uav: &Pose4,
+    opts: &RenderOptions,
+) -> usize {
+    let view = camera_view(camera, uav, opts);
+    let mut m = Mesh::default();
+    actor_mesh(actor, index as u32 + 1, &mut m);
+    let mut screen = Vec::with_capacity(m.tris.len());
+    view.project_tris(&m.tris, NIGHT_ONLY, &|_| Some([255, 255, 255]), &mut screen);
+    let (w, h) = (view.width, view.height);
+    let (mut rgb, mut depth, mut ids) = (vec![0; w * h * 3], vec![0.0; w * h], vec![0; w * h]);
+    fill(
+        &screen,
+        w,
+        h,
+        1,
+        Buffers {
+            color: &mut rgb,
+            depth: &mut depth,
+            ids: &mut ids,
+        },
+    );
+    let covered = ids.iter().filter(|&&i| i != 0).count();
+    let ss = if opts.antialias { 4 } else { 1 };
+    covered.div_ceil(ss)
+}
+
+/// Map markers: a ring round the target and an arrow at the UAV, pointing where it looks.
+pub fn topdown_markers(uav: &Pose4, target: &Pose4, scale: f32) -> Mesh {
+    let mut m = Mesh::default();
+    let z = 60.0;
+    let ring = [1.0, 0.1, 0.9];
+    let (r0, r1) = (2.5 * scale, 3.4 * scale);
+    for k in 0..16 {
+        let (a0, a1) = (
+            k as f32 * std::f32::consts::TAU / 16.0,
+            (k + 1) as f32 * std::f32::consts::TAU / 16.0,
+        );
+        let p = |r: f32, a: f32| Vec3::new(target.x + r * a.cos(), target.y + r * a.sin(), z);
+        m.quad(
+            [p(r0, a0), p(r1, a0), p(r1, a1), p(r0, a1)],
+            ring,
+            0,
+            ALWAYS_LIT | mesh::NO_CULL,
+        );
+    }
+    let f = |dx: f32, dy: f32| {
+        uav.body_to_world(Vec3::new(dx * scale, dy * scale, 0.0)) + Vec3::new(0.0, 0.0, z - uav.z)
+    };
+    m.quad(
+        [f(3.0, 0.0), f(-2.0, 1.8), f(-1.0, 0.0), f(-2.0, -1.8)],
+        [1.0, 0.15, 0.1],
+        0,
+        ALWAYS_LIT | mesh::NO_CULL,
+    );
+    m
+}
+
+/// A top-down map of the whole town (north up), with an overlay.
+pub fn render_topdown(scene: &Scene<'_>, size: usize) -> Frame {
+    let b = scene.bounds;
+    let (cx, cy) = ((b[0] + b[2]) * 0.5, (b[1] + b[3]) * 0.5);
+    let half = (b[2] - b[0]).max(b[3] - b[1]) * 0.5;
+    // A camera high above looking straight down is all but orthographic.
+    let altitude = 4000.0;
+    let rot = Rotation3::world_to_camera(
+        0.0,
+        std::f32::consts::FRAC_PI_2,
+        -std::f32::consts::FRAC_PI_2,
+    );
+    let cam = CameraPose {
+        origin: Vec3::new(cx, cy, altitude),
+        rot,
+    };
+    let f = size as f32 * 0.5 * altitude / half;
+    let view = View {
+        cam,
+        fx: f,
+        fy: f,
+        cx: size as f32 * 0.5,
+        cy: size as f32 * 0.5,
+        width: size,
+        height: size,
+        near: 1.0,
+        far: altitude + 10.0,
+    };
+    draw(scene, &view, 2)
+}
+
+fn draw(scene: &Scene<'_>, view: &View, bands: usize) -> Frame {
+    let light = Lighting::new(scene.weather);
+    let frustum = Frustum::new(view);
+    let night = light.is_night();
+    let shade = |t: &Tri| -> Option<[u8; 3]> {
+        let mut lum = light.lambert(t.normal);
+        if t.flags & LIT_AT_NIGHT != 0 && night {
+            lum = lum.max(0.95);
+        }
+        if t.flags & ALWAYS_LIT != 0 {
+            lum = lum.max(0.85);
+        }
+        let mut c = [
+            t.color[0] * lum * light.sun_color[0],
+            t.color[1] * lum * light.sun_color[1],
+            t.color[2] * lum * light.sun_color[2],
+        ];
+        if t.flags & GROUND != 0 {
+            let k = light.wet_darkening;
+            c = [c[0] * k, c[1] * k, c[2] * k];
+        }
+        Some(to_u8(c))
+    };
+    let mut screen: Vec<ScreenTri> = Vec::with_capacity(8192);
+    let mesh = scene.mesh;
+    let skip_always = if night { 0 } else { NIGHT_ONLY };
+    for chunk in &mesh.chunks {
+        let centre = (chunk.min + chunk.max) * 0.5;
+        let radius = (chunk.max - chunk.min).length() * 0.5;
+        if (centre - view.cam.origin).length() - radius > view.far
+            || !frustum.box_visible(chunk.min, chunk.max)
+        {
+            continue;
+        }
+        // Window bands and lane dashes shrink below three pixels beyond this distance.
+        let detail_range = view.fx * 3.2 / 3.0;
+        let dist = (centre - view.cam.origin).length() - radius;
+        let skip = skip_always | if dist > detail_range { DETAIL } else { 0 };
+        view.project_tris(&chunk.mesh.tris, skip, &shade, &mut screen);
+    }
+    let mut actor_tris = Mesh::default();
+    for (i, a) in scene.actors.iter().enumerate() {
+        let r = a.half.length();
+        if (a.pose.position() - view.cam.origin).length() - r > view.far
+            || !frustum.sphere_visible(a.pose.position(), r)
+        {
+            continue;
+        }
+        actor_mesh(a, i as u32 + 1, &mut actor_tris);
+    }
+    if let Some(o) = scene.overlay {
+        actor_tris.extend(o);
+    }
+    view.project_tris(&actor_tris.tris, skip_always, &shade, &mut screen);
+
+    let (w, h) = (view.width, view.height);
+    let mut frame = Frame {
+        width: w,
+        height: h,
+        rgb: vec![0; w * h * 3],
+        depth: vec![0.0; w * h],
+        ids: vec![0; w * h],
+    };
+    fill(
+        &screen,
+        w,
+        h,
+        bands,
+        Buffers {
+            color: &mut frame.rgb,
+            depth: &mut frame.depth,
+            ids: &mut frame.ids,
+        },
+    );
+    light.finish(view, &mut frame, scene.frame_seed, scene.bounds, bands);
+    frame
+}
+
+/// Box-filters a supersampled frame down by `ss` (depth: nearest of the block; ids: the
+/// top-left sample).
+fn downsample(f: &Frame, ss: usize) -> Frame {
+    let (w, h) = (f.width / ss, f.height / ss);
+    let mut out = Frame {
+        width: w,
+        height: h,
+        rgb: vec![0; w * h * 3],
+        depth: vec![0.0; w * h],
+        ids: vec![0; w * h],
+    };
+    let n = (ss * ss) as u32;
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = [0u32; 3];
+            let mut d = f32::INFINITY;
+            for sy in 0..ss {
+                for sx in 0..ss {
+                    let k = (y * ss + sy) * f.width + x * ss + sx;
+                    for (a, v) in acc.iter_mut().zip(&f.rgb[3 * k..3 * k + 3]) {
+                        *a += u32::from(*v);
+                    }
+                    d = d.min(f.depth[k]);
+                }
+            }
+            let o = y * w + x;
+            for (v, a) in out.rgb[3 * o..3 * o + 3].iter_mut().zip(acc) {
+                *v = ((a + n / 2) / n) as u8;
+            }
+            out.depth[o] = d;
+            out.ids[o] = f.ids[(y * ss) * f.width + x * ss];
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::actors::{sample_vehicle_attributes, Motion};
+    use crate::rng::Rng;
+    use rapier3d::prelude::{RigidBodyBuilder, RigidBodySet};
+
+    fn red_box_actor(x: f32, y: f32) -> Actor {
+        let mut attrs = sample_vehicle_attributes(&mut Rng::new(1));
+        attrs.kind = crate::actors::ActorKind::Car;
+        attrs.color = [220, 20, 20];
+        let mut bodies = RigidBodySet::new();
+        Actor {
+            attrs,
+            pose: Pose4::new(x, y, 0.75, 0.0),
+            velocity: Vec3::ZERO,
+            half: Vec3::new(2.2, 0.9, 0.75),
+            motion: Motion::Parked,
+            body: bodies.insert(RigidBodyBuilder::kinematic_position_based().build()),
+        }
+    }
+
+    fn noon() -> Weather {
+        Weather {
+            sun_altitude_angle: 70.0,
+            fog_density: 0.0,
+            precipitation: 0.0,
+            cloudiness: 0.0,
+            ..Weather::default()
+        }
+    }
+
+    fn scene_with<'a>(mesh: &'a StaticMesh, actors: &'a [Actor], w: &'a Weather) -> Scene<'a> {
+        Scene {
+            mesh,
+            bounds: [-200.0, -200.0, 200.0, 200.0],
+            actors,
+            weather: w,
+            overlay: None,
+            frame_seed: 0,
+        }
+    }
+
+    fn wall_mesh() -> StaticMesh {
+        let mut m = Mesh::default();
+        // A grey wall between x = 10 and 12, 20 m wide, 10 m tall.
+        m.cuboid(
+            &Pose4::default(),
+            Vec3::new(11.0, 0.0, 5.0),
+            Vec3::new(1.0, 10.0, 5.0),
+            [0.5, 0.5, 0.5],
+            0,
+            0,
+            false,
+        );
+        StaticMesh::from_mesh(m, [-200.0, -200.0, 200.0, 200.0])
+    }
+
+    #[test]
+    fn red_box_ahead_is_centred_red_and_at_its_depth() {
+        let cam = CameraModel::default();
+        let empty = StaticMesh::from_mesh(Mesh::default(), [-200.0, -200.0, 200.0, 200.0]);
+        let w = noon();
+        // Put the box where the optical axis meets the ground 15 m ahead.
+        let uav = Pose4::new(0.0, 0.0, 4.5, 0.0);
+        let cp = cam.pose(&uav);
+        let hit = cp.origin.z / 15f32.to_radians().tan();
+        let actors = [red_box_actor(hit, 0.0)];
+        let f = render_camera(
+            &scene_with(&empty, &actors, &w),
+            &cam,
+            &uav,
+            &RenderOptions::default(),
+        );
+        assert_eq!((f.width, f.height), (224, 224));
+        let centre = 112 * 224 + 112;
+        assert_eq!(f.ids[centre], 1, "the box covers the image centre");
+        let px = &f.rgb[3 * centre..3 * centre + 3];
+        assert!(
+            px[0] > 2 * px[1] && px[0] > 2 * px[2] && px[0] > 60,
+            "red: {px:?}"
+        );
+        // Depth at the centre is the distance along the optical axis to the box's near face.
+        let axis = cp.camera_to_world(Vec3::new(0.0, 0.0, 1.0)) - cp.origin;
+        let near_face = hit - 2.2;
+        let expect = (near_face - cp.origin.x) / axis.x;
+        assert!(
+            (f.depth[centre] - expect).abs() < 0.35,
+            "{} vs {expect}",
+            f.depth[centre]
+        );
+        // The id buffer agrees with the projection of the box's corners.
+        let bb = crate::visibility::projected_bbox(&cam, &uav, &actors[0]).unwrap();
+        let (s, (_, oy)) = (cam.letterbox_scale(), cam.letterbox_offset());
+        for (k, id) in f.ids.iter().enumerate() {
+            if *id == 1 {
+                let (x, y) = ((k % 224) as f32 + 0.5, (k / 224) as f32 + 0.5);
+                assert!(
+                    x >= bb[0] * s - 1.0 && x <= bb[2] * s + 1.0,
+                    "{x} outside {bb:?}"
+                );
+                assert!(y >= bb[1] * s + oy - 1.0 && y <= bb[3] * s + oy + 1.0);
+            }
+        }
+    }
+
+    #[test]
+    fn letterbox_padding_is_exactly_zero() {
+        let mesh = wall_mesh();
+        let w = noon();
+        let f = render_camera(
+            &scene_with(&mesh, &[], &w),
+            &CameraModel::default(),
+            &Pose4::new(0.0, 0.0, 5.0, 0.0),
+            &RenderOptions::default(),
+        );
+        let row = 224 * 3;
+        assert!(f.rgb[..28 * row].iter().all(|&v| v == 0));
+        assert!(f.rgb[196 * row..].iter().all(|&v| v == 0));
+        assert!(f.rgb[28 * row..196 * row].iter().any(|&v| v != 0));
+    }
+
+    #[test]
+    fn box_behind_a_wall_is_absent() {
+        let mesh = wall_mesh();
+        let w = noon();
+        let actors = [red_box_actor(20.0, 0.0)];
+        let uav = Pose4::new(0.0, 0.0, 3.0, 0.0);
+        let f = render_camera(
+            &scene_with(&mesh, &actors, &w),
+            &CameraModel::default(),
+            &uav,
+            &RenderOptions {
+                native: true,
+                ..Default::default()
+            },
+        );
+        assert_eq!(f.pixels_of(0), 0);
+        let open = [red_box_actor(20.0, 25.0)];
+        let g = render_camera(
+            &scene_with(&mesh, &open, &w),
+            &CameraModel::default(),
+            &uav,
+            &RenderOptions {
+                native: true,
+                ..Default::default()
+            },
+        );
+        assert!(g.pixels_of(0) > 50);
+    }
+
+    #[test]
+    fn night_is_darker_than_noon_and_renders_are_deterministic() {
+        let mesh = wall_mesh();
+        let actors = [red_box_actor(8.0, 3.0)];
+        let uav = Pose4::new(0.0, 0.0, 5.0, 0.2);
+        let mean = |w: &Weather| {
+            let f = render_camera(
+                &scene_with(&mesh, &actors, w),
+                &CameraModel::default(),
+                &uav,
+                &RenderOptions::default(),
+            );
+            f.rgb.iter().map(|&v| v as f64).sum::<f64>() / f.rgb.len() as f64
+        };
+        let night = Weather {
+            sun_altitude_angle: -5.0,
+            ..noon()
+        };
+        assert!(
+            mean(&night) < 0.5 * mean(&noon()),
+            "{} vs {}",
+            mean(&night),
+            mean(&noon())
+        );
+        let rainy = Weather {
+            precipitation: 40.0,
+            fog_density: 30.0,
+            fog_distance: 100.0,
+            ..noon()
+        };
+        let a = render_camera(
+            &scene_with(&mesh, &actors, &rainy),
+            &CameraModel::default(),
+            &uav,
+            &RenderOptions::default(),
+        );
+        let b = render_camera(
+            &scene_with(&mesh, &actors, &rainy),
+            &CameraModel::default(),
+            &uav,
+            &RenderOptions {
+                bands: 3,
+                ..Default::default()
+            },
+        );
+        assert_eq!(a, b, "same inputs, same image, whatever the band count");
+    }
+
+    #[test]
+    fn antialiasing_keeps_the_frame_size() {
+        let mesh = wall_mesh();
+        let w = noon();
+        let f = render_camera(
+            &scene_with(&mesh, &[], &w),
+            &CameraModel::default(),
+            &Pose4::new(0.0, 0.0, 5.0, 0.0),
+            &RenderOptions {
+                antialias: true,
+                ..Default::default()
+            },
+        );
+        assert_eq!((f.width, f.height, f.rgb.len()), (224, 224, 224 * 224 * 3));
+    }
+}

@@ -1,0 +1,267 @@
+//! A z-buffered triangle rasterizer: triangles are transformed, clipped at the near plane and
+//! projected once per frame, then filled band by band (rows in parallel over rayon) with
+//! edge functions and perspective-correct depth.
+
+use super::mesh::{Tri, NO_CULL};
+use crate::geometry::{CameraPose, Vec3};
+use rayon::prelude::*;
+
+/// Pinhole view of a render target.
+#[derive(Clone, Copy, Debug)]
+pub struct View {
+    pub cam: CameraPose,
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    pub width: usize,
+    pub height: usize,
+    pub near: f32,
+    pub far: f32,
+}
+
+/// A triangle in screen space, ready to fill.
+#[derive(Clone, Copy, Debug)]
+pub struct ScreenTri {
+    x: [f32; 3],
+    y: [f32; 3],
+    /// Reciprocal view depth at each vertex (interpolates linearly on screen).
+    iz: [f32; 3],
+    pub color: [u8; 3],
+    pub id: u32,
+    ymin: usize,
+    ymax: usize,
+}
+
+/// The per-frame buffers of one render target.
+pub struct Buffers<'a> {
+    pub color: &'a mut [u8],
+    pub depth: &'a mut [f32],
+    pub ids: &'a mut [u32],
+}
+
+impl View {
+    /// World point to camera frame (x right, y down, z forward).
+    pub fn to_camera(&self, p: Vec3) -> Vec3 {
+        self.cam.world_to_camera(p)
+    }
+
+    fn project(&self, pc: Vec3) -> (f32, f32, f32) {
+        let iz = 1.0 / pc.z;
+        (
+            self.cx + self.fx * pc.x * iz,
+            self.cy + self.fy * pc.y * iz,
+            iz,
+        )
+    }
+
+    /// Transforms, culls, clips and projects `tris`, appending the visible ones to `out`.
+    /// Triangles with any of the `skip` flags are left out; `shade` gives each triangle's final
+    /// colour (or `None` to leave it out).
+    pub fn project_tris(
+        &self,
+        tris: &[Tri],
+        skip: u8,
+        shade: &dyn Fn(&Tri) -> Option<[u8; 3]>,
+        out: &mut Vec<ScreenTri>,
+    ) {
+        for t in tris {
+            if t.flags & skip != 0 {
+                continue;
+            }
+            let to_eye = t.p[0] - self.cam.origin;
+            if t.flags & NO_CULL == 0 && t.normal.dot(to_eye) >= 0.0 {
+                continue; // back face
+            }
+            let pc = [
+                self.to_camera(t.p[0]),
+                self.to_camera(t.p[1]),
+                self.to_camera(t.p[2]),
+            ];
+            if pc.iter().all(|p| p.z < self.near) || pc.iter().all(|p| p.z > self.far) {
+                continue;
+            }
+            let Some(color) = shade(t) else { continue };
+            if pc.iter().all(|p| p.z >= self.near) {
+                self.emit(pc, color, t.id, out);
+                continue;
+            }
+            // Clip the triangle against the near plane (one plane: at most a quad remains).
+            let mut poly: [Vec3; 4] = [Vec3::ZERO; 4];
+            let mut n = 0;
+            for i in 0..3 {
+                let (a, b) = (pc[i], pc[(i + 1) % 3]);
+                if a.z >= self.near {
+                    poly[n] = a;
+                    n += 1;
+                }
+                if (a.z >= self.near) != (b.z >= self.near) {
+                    let s = (self.near - a.z) / (b.z - a.z);
+                    poly[n] = a + (b - a) * s;
+                    n += 1;
+                }
+            }
+            for k in 1..n.saturating_sub(1) {
+                self.emit([poly[0], poly[k], poly[k + 1]], color, t.id, out);
+            }
+        }
+    }
+
+    fn emit(&self, pc: [Vec3; 3], color: [u8; 3], id: u32, out: &mut Vec<ScreenTri>) {
+        let a = self.project(pc[0]);
+        let b = self.project(pc[1]);
+        let c = self.project(pc[2]);
+        let (w, h) = (self.width as f32, self.height as f32);
+        let xmin = a.0.min(b.0).min(c.0);
+        let xmax = a.0.max(b.0).max(c.0);
+        let ymin = a.1.min(b.1).min(c.1);
+        let ymax = a.1.max(b.1).max(c.1);
+        if xmax < 0.0 || ymax < 0.0 || xmin >= w || ymin >= h {
+            return;
+        }
+        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
+        if area.abs() < 1e-9 {
+            return;
+        }
+        // Normalise the winding so that inside means all edge functions >= 0.
+        let (b, c) = if area > 0.0 { (b, c) } else { (c, b) };
+        out.push(ScreenTri {
+            x: [a.0, b.0, c.0],
+            y: [a.1, b.1, c.1],
+            iz: [a.2, b.2, c.2],
+            color,
+            id,
+            ymin: ymin.max(0.0) as usize,
+            ymax: ceil_pos(ymax.min(h - 1.0)).min(self.height - 1),
+        });
+    }
+}
+
+/// Fills rows `y0 .. y0 + rows` of the target from `tris` (buffers hold exactly those rows).
+///
+/// The depth buffer holds reciprocal depth (larger is nearer) so that no fragment divides;
+/// [`fill`] converts it to metres at the end.
+fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buffers<'_>) {
+    let y1 = y0 + rows;
+    let wf = width as f32;
+    for t in tris {
+        if t.ymax < y0 || t.ymin >= y1 {
+            continue;
+        }
+        let [x0, x1, x2] = t.x;
+        let [yv0, yv1, yv2] = t.y;
+        let area = (x1 - x0) * (yv2 - yv0) - (yv1 - yv0) * (x2 - x0);
+        let inv_area = 1.0 / area;
+        // Edge functions e_i(x, y) = A_i x + B_i y + C_i, opposite vertex i.
+        let a = [yv1 - yv2, yv2 - yv0, yv0 - yv1];
+        let b = [x2 - x1, x0 - x2, x1 - x0];
+        let c = [
+            x1 * yv2 - x2 * yv1,
+            x2 * yv0 - x0 * yv2,
+            x0 * yv1 - x1 * yv0,
+        ];
+        // 1/z is affine on screen: iz(x, y) = gx * x + gy * y + g0.
+        let gx = (a[0] * t.iz[0] + a[1] * t.iz[1] + a[2] * t.iz[2]) * inv_area;
+        let gy = (b[0] * t.iz[0] + b[1] * t.iz[1] + b[2] * t.iz[2]) * inv_area;
+        let g0 = (c[0] * t.iz[0] + c[1] * t.iz[1] + c[2] * t.iz[2]) * inv_area;
+        let ys = t.ymin.max(y0);
+        let ye = t.ymax.min(y1 - 1);
+        for y in ys..=ye {
+            let py = y as f32 + 0.5;
+            // The exact span of pixel centres inside all three edges on this row.
+            let (mut lo, mut hi) = (0.0f32, wf);
+            let mut empty = false;
+            for i in 0..3 {
+                let ey = b[i] * py + c[i];
+                if a[i] > 0.0 {
+                    lo = lo.max(-ey / a[i]);
+                } else if a[i] < 0.0 {
+                    hi = hi.min(-ey / a[i]);
+                } else if ey < 0.0 {
+                    empty = true;
+                }
+            }
+            if empty || lo > hi {
+                continue;
+            }
+            // Pixel centres x + 0.5 in [lo, hi]; lo >= 0 here, so casts truncate toward floor.
+            let xs = ceil_pos(lo - 0.5);
+            let hi = (hi - 0.5).min(wf - 1.0);
+            if hi < 0.0 || xs as f32 > hi {
+                continue;
+            }
+            let xe = hi as usize;
+            let row = (y - y0) * width;
+            let mut iz = gx * (xs as f32 + 0.5) + gy * py + g0;
+            for x in xs..=xe {
+                let k = row + x;
+                if iz > buf.depth[k] {
+                    buf.depth[k] = iz;
+                    buf.ids[k] = t.id;
+                    buf.color[3 * k..3 * k + 3].copy_from_slice(&t.color);
+                }
+                iz += gx;
+            }
+        }
+    }
+}
+
+/// `ceil` for values > -1 without a libm call (which x86-64 without SSE4.1 would make).
+fn ceil_pos(v: f32) -> usize {
+    if v <= 0.0 {
+        return 0;
+    }
+    let i = v as usize;
+    if (i as f32) < v {
+        i + 1
+    } else {
+        i
+    }
+}
+
+/// Fills the whole target, splitting its rows into `bands` filled in parallel.
+///
+/// `buf.depth` must come in filled with zeros (reciprocal depth of "nothing"); it leaves in
+/// metres, infinity where nothing was drawn.
+pub fn fill(tris: &[ScreenTri], width: usize, height: usize, bands: usize, buf: Buffers<'_>) {
+    let rows = height.div_ceil(bands.max(1)).max(1);
+    if bands <= 1 {
+        fill_band(
+            tris,
+            width,
+            0,
+            height,
+            Buffers {
+                color: buf.color,
+                depth: buf.depth,
+                ids: buf.ids,
+            },
+        );
+    } else {
+        fill_bands(
+            tris,
+            width,
+            rows,
+            Buffers {
+                color: buf.color,
+                depth: buf.depth,
+                ids: buf.ids,
+            },
+        );
+    }
+    for d in buf.depth.iter_mut() {
+        *d = if *d > 0.0 { 1.0 / *d } else { f32::INFINITY };
+    }
+}
+
+fn fill_bands(tris: &[ScreenTri], width: usize, rows: usize, buf: Buffers<'_>) {
+    buf.color
+        .par_chunks_mut(rows * width * 3)
+        .zip(buf.depth.par_chunks_mut(rows * width))
+        .zip(buf.ids.par_chunks_mut(rows * width))
+        .enumerate()
+        .for_each(|(i, ((color, depth), ids))| {
+            let n = depth.len() / width;
+            fill_band(tris, width, i * rows, n, Buffers { color, depth, ids });
+        });
+}
