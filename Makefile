@@ -20,18 +20,19 @@ test-rust: ## cargo test for the whole workspace
 test-python: ## pytest without the slow closed-loop acceptance runs
 	$(PYTHON) -m pytest
 
-bench: ## criterion benchmarks of the core, written to BENCHMARKS.md
+bench: ## criterion benchmarks and the renderer vs PyBullet, written to BENCHMARKS.md
 	$(PYTHON) benchmarks/core_bench.py
+	$(PYTHON) benchmarks/render_bench.py
 
 lint: ## rustfmt, clippy (warnings are errors), ruff
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
-	$(PYTHON) -m ruff check python tests benchmarks
-	$(PYTHON) -m ruff format --check python tests benchmarks
+	$(PYTHON) -m ruff check python tests benchmarks docs
+	$(PYTHON) -m ruff format --check python tests benchmarks docs
 
 fmt: ## format Rust and Python sources
 	cargo fmt --all
-	$(PYTHON) -m ruff format python tests benchmarks
+	$(PYTHON) -m ruff format python tests benchmarks docs
 
 run: ## the main job: expert and hover baselines on all towns
 	uavtrack run-expert --episodes-per-cell 20

@@ -178,6 +178,14 @@ def main() -> int:
         f"| with rendering (one new policy frame per step, 4-frame history) | {with_images:,.0f} |",
         f"| without rendering (peer) | {without:,.0f} |",
         f"| ratio | {with_images / without:.2f}x |",
+        "",
+        "Goals: >= 50x PyBullet at 224x168: "
+        + ("met" if rows[0][3] >= 50 * rows[0][1] else f"not met ({rows[0][3] / rows[0][1]:.0f}x)")
+        + "; >= 20x at 800x600: "
+        + ("met" if rows[1][3] >= 20 * rows[1][1] else f"not met ({rows[1][3] / rows[1][1]:.0f}x)")
+        + "; >= 1,000 closed-loop steps/s with rendering on 2 threads: "
+        + ("met" if with_images >= 1000 else "not met")
+        + ".",
         END,
     ]
     section = "\n".join(lines)

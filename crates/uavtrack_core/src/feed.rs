@@ -5,7 +5,7 @@
 use crate::actors::Actor;
 use crate::episode::Weather;
 use crate::geometry::{CameraModel, Pose4};
-use crate::render::{render_camera, solo_coverage, static_mesh, RenderOptions, Scene};
+use crate::render::{render_camera_into, solo_coverage, static_mesh, Frame, RenderOptions, Scene};
 use crate::town::Town;
 
 /// Frames in the policy's history.
@@ -20,6 +20,7 @@ pub struct CameraFeed {
     /// covers none).
     pub pixel_fraction: f32,
     pub options: RenderOptions,
+    scratch: Frame,
 }
 
 impl CameraFeed {
@@ -31,6 +32,7 @@ impl CameraFeed {
             frames: vec![0; HISTORY * frame_len],
             pixel_fraction: 0.0,
             options,
+            scratch: Frame::default(),
         }
     }
 
@@ -55,15 +57,16 @@ impl CameraFeed {
             overlay: None,
             frame_seed,
         };
-        let frame = render_camera(&scene, camera, uav, &self.options);
+        render_camera_into(&scene, camera, uav, &self.options, &mut self.scratch);
         self.frames.copy_within(self.frame_len.., 0);
         let newest = (HISTORY - 1) * self.frame_len;
-        self.frames[newest..].copy_from_slice(&frame.rgb);
+        self.frames[newest..].copy_from_slice(&self.scratch.rgb);
         let alone = solo_coverage(&actors[target], target, camera, uav, &self.options);
+        let seen = self.scratch.pixels_of(target);
         self.pixel_fraction = if alone == 0 {
             0.0
         } else {
-            (frame.pixels_of(target) as f32 / alone as f32).min(1.0)
+            (seen as f32 / alone as f32).min(1.0)
         };
     }
 

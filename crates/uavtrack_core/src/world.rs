@@ -8,7 +8,7 @@ use crate::expert::{Expert, ExpertMode};
 use crate::feed::CameraFeed;
 use crate::geometry::{relative_pose, CameraModel, Pose4};
 use crate::render::{
-    render_camera, render_topdown, static_mesh, topdown_markers, Frame, RenderOptions, Scene,
+    render_camera_into, render_topdown, static_mesh, topdown_markers, Frame, RenderOptions, Scene,
 };
 use crate::rng::Rng;
 use crate::scoring::{EpisodeResult, EpisodeScorer, StepScore, Termination};
@@ -203,6 +203,13 @@ impl World {
 
     /// Renders the camera view now (any size and options), without touching the feed.
     pub fn render(&self, opts: &RenderOptions) -> Frame {
+        let mut frame = Frame::default();
+        self.render_into(opts, &mut frame);
+        frame
+    }
+
+    /// Like [`World::render`], reusing `frame`'s buffers.
+    pub fn render_into(&self, opts: &RenderOptions, frame: &mut Frame) {
         let mesh = static_mesh(&self.town);
         let scene = Scene {
             mesh: &mesh,
@@ -212,7 +219,7 @@ impl World {
             overlay: None,
             frame_seed: self.spec.seed,
         };
-        render_camera(&scene, &self.config.camera, &self.uav.pose, opts)
+        render_camera_into(&scene, &self.config.camera, &self.uav.pose, opts, frame);
     }
 
     /// A top-down map of the town (north up, `size` pixels square) with the actors, the target

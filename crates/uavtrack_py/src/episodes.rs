@@ -270,9 +270,13 @@ pub fn benchmark_render(
         let pool = uavtrack_core::runner::pool(threads)?;
         let t0 = std::time::Instant::now();
         pool.install(|| {
-            (0..frames)
-                .into_par_iter()
-                .for_each(|_| drop(std::hint::black_box(world.render(&opts))))
+            (0..frames).into_par_iter().for_each_init(
+                uavtrack_core::render::Frame::default,
+                |frame, _| {
+                    world.render_into(&opts, frame);
+                    std::hint::black_box(&frame.rgb);
+                },
+            )
         });
         Ok(t0.elapsed().as_secs_f64())
     })

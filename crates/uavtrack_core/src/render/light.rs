@@ -3,7 +3,6 @@
 //! wetness. Everything is a pure function of the weather and the frame seed.
 
 use super::raster::View;
-use super::Frame;
 use crate::episode::Weather;
 use crate::geometry::Vec3;
 
@@ -94,7 +93,8 @@ impl Lighting {
 
     /// Fog amount in [0, 0.95] at distance `d` along the ray.
     fn fog(&self, d: f32) -> f32 {
-        let haze = 1.0 - (-d / 900.0).exp();
+        // Air is clear for the first 40 m, then a light haze builds up.
+        let haze = 1.0 - (-(d - 40.0).max(0.0) / 900.0).exp();
         let fog = if d > self.fog_start {
             1.0 - (-(d - self.fog_start) * self.fog_k).exp()
         } else {
@@ -126,12 +126,13 @@ impl Lighting {
     pub fn finish(
         &self,
         view: &View,
-        frame: &mut Frame,
+        rgb: &mut [u8],
+        depth: &mut [f32],
         frame_seed: u64,
         bounds: [f32; 4],
         bands: usize,
     ) {
-        let w = frame.width;
+        let w = view.width;
         // Fog by distance, tabulated per metre as an 8-bit blend weight, once per frame.
         let fog_lut: Vec<u16> = (0..FOG_LUT)
             .map(|d| (self.fog(d as f32) * 256.0) as u16)
@@ -148,15 +149,13 @@ impl Lighting {
             frame_seed,
             bounds,
         };
-        let rows_per = frame.height.div_ceil(bands.max(1)).max(1);
+        let rows_per = view.height.div_ceil(bands.max(1)).max(1);
         if bands <= 1 {
-            ctx.rows(0, &mut frame.rgb, &mut frame.depth, w);
+            ctx.rows(0, rgb, depth, w);
         } else {
             use rayon::prelude::*;
-            frame
-                .rgb
-                .par_chunks_mut(rows_per * w * 3)
-                .zip(frame.depth.par_chunks_mut(rows_per * w))
+            rgb.par_chunks_mut(rows_per * w * 3)
+                .zip(depth.par_chunks_mut(rows_per * w))
                 .enumerate()
                 .for_each(|(i, (rgb, depth))| ctx.rows(i * rows_per, rgb, depth, w));
         }
@@ -230,7 +229,12 @@ impl FinishCtx<'_> {
             for (x, ((px, z), u2)) in pixels.enumerate() {
                 let len = (1.0 + v2 + u2).sqrt();
                 let mut c = if z.is_finite() {
-                    blend([px[0], px[1], px[2]], fog_c, fog(*z * len))
+                    let f = fog(*z * len);
+                    if f == 0 {
+                        [px[0], px[1], px[2]]
+                    } else {
+                        blend([px[0], px[1], px[2]], fog_c, f)
+                    }
                 } else if here.z < -1e-4 && o.z > 0.0 {
                     // The ground plane: lots inside the town, fields beyond.
                     let t = -o.z / here.z;

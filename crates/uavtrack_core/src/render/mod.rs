@@ -46,7 +46,7 @@ impl Default for RenderOptions {
 
 /// A rendered frame: RGB uint8 HWC, plus depth (metres along the optical axis, infinity for sky)
 /// and instance ids (0 = scene, actor index + 1), all at the frame's full size.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Frame {
     pub width: usize,
     pub height: usize,
@@ -156,28 +156,58 @@ pub fn render_camera(
     uav: &Pose4,
     opts: &RenderOptions,
 ) -> Frame {
+    let mut frame = Frame::default();
+    render_camera_into(scene, camera, uav, opts, &mut frame);
+    frame
+}
+
+/// Like [`render_camera`], reusing `frame`'s buffers (no allocation once they are big enough).
+pub fn render_camera_into(
+    scene: &Scene<'_>,
+    camera: &CameraModel,
+    uav: &Pose4,
+    opts: &RenderOptions,
+    frame: &mut Frame,
+) {
     let ss = if opts.antialias { 2 } else { 1 };
     let (fw, fh, content_w, content_h, offset_y) = layout(camera, opts);
     let view = camera_view(camera, uav, opts);
-    let content = draw(scene, &view, opts.bands);
-    let content = if ss > 1 {
-        downsample(&content, ss)
-    } else {
-        content
-    };
     // Zero padding above and below the content (the letterbox); depth there is "nothing".
-    let mut frame = Frame {
-        width: fw,
-        height: fh,
-        rgb: vec![0; fw * fh * 3],
-        depth: vec![f32::INFINITY; fw * fh],
-        ids: vec![0; fw * fh],
-    };
-    let start = offset_y * fw;
-    frame.rgb[start * 3..(start + content_w * content_h) * 3].copy_from_slice(&content.rgb);
-    frame.depth[start..start + content_w * content_h].copy_from_slice(&content.depth);
-    frame.ids[start..start + content_w * content_h].copy_from_slice(&content.ids);
-    frame
+    frame.width = fw;
+    frame.height = fh;
+    reset(&mut frame.rgb, fw * fh * 3, 0);
+    reset(&mut frame.depth, fw * fh, f32::INFINITY);
+    reset(&mut frame.ids, fw * fh, 0);
+    let (start, n) = (offset_y * fw, content_w * content_h);
+    let (rgb, depth, ids) = (
+        &mut frame.rgb[start * 3..(start + n) * 3],
+        &mut frame.depth[start..start + n],
+        &mut frame.ids[start..start + n],
+    );
+    if ss > 1 {
+        let content = downsample(&draw(scene, &view, opts.bands), ss);
+        rgb.copy_from_slice(&content.rgb);
+        depth.copy_from_slice(&content.depth);
+        ids.copy_from_slice(&content.ids);
+    } else {
+        // The content rows are contiguous in the padded frame: draw straight into them.
+        depth.fill(0.0);
+        draw_into(
+            scene,
+            &view,
+            opts.bands,
+            Buffers {
+                color: rgb,
+                depth,
+                ids,
+            },
+        );
+    }
+}
+
+fn reset<T: Copy>(v: &mut Vec<T>, len: usize, value: T) {
+    v.clear();
+    v.resize(len, value);
 }
 
 /// (frame width, frame height, content width, content height, content row offset): the
@@ -306,6 +336,29 @@ pub fn render_topdown(scene: &Scene<'_>, size: usize) -> Frame {
 }
 
 fn draw(scene: &Scene<'_>, view: &View, bands: usize) -> Frame {
+    let (w, h) = (view.width, view.height);
+    let mut frame = Frame {
+        width: w,
+        height: h,
+        rgb: vec![0; w * h * 3],
+        depth: vec![0.0; w * h],
+        ids: vec![0; w * h],
+    };
+    draw_into(
+        scene,
+        view,
+        bands,
+        Buffers {
+            color: &mut frame.rgb,
+            depth: &mut frame.depth,
+            ids: &mut frame.ids,
+        },
+    );
+    frame
+}
+
+/// Draws into buffers of the view's size; `buf.depth` must come in as zeros.
+fn draw_into(scene: &Scene<'_>, view: &View, bands: usize, buf: Buffers<'_>) {
     let light = Lighting::new(scene.weather);
     let frustum = Frustum::new(view);
     let night = light.is_night();
@@ -360,27 +413,19 @@ fn draw(scene: &Scene<'_>, view: &View, bands: usize) -> Frame {
     }
     view.project_tris(&actor_tris.tris, skip_always, &shade, &mut screen);
 
-    let (w, h) = (view.width, view.height);
-    let mut frame = Frame {
-        width: w,
-        height: h,
-        rgb: vec![0; w * h * 3],
-        depth: vec![0.0; w * h],
-        ids: vec![0; w * h],
-    };
+    let Buffers { color, depth, ids } = buf;
     fill(
         &screen,
-        w,
-        h,
+        view.width,
+        view.height,
         bands,
         Buffers {
-            color: &mut frame.rgb,
-            depth: &mut frame.depth,
-            ids: &mut frame.ids,
+            color: &mut *color,
+            depth: &mut *depth,
+            ids,
         },
     );
-    light.finish(view, &mut frame, scene.frame_seed, scene.bounds, bands);
-    frame
+    light.finish(view, color, depth, scene.frame_seed, scene.bounds, bands);
 }
 
 /// Box-filters a supersampled frame down by `ss` (depth: nearest of the block; ids: the

@@ -166,6 +166,8 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
         let g0 = (c[0] * t.iz[0] + c[1] * t.iz[1] + c[2] * t.iz[2]) * inv_area;
         let ys = t.ymin.max(y0);
         let ye = t.ymax.min(y1 - 1);
+        // Each edge bounds x on a row at x = -(B y + C) / A; divide once per triangle.
+        let inv_a = [neg_recip(a[0]), neg_recip(a[1]), neg_recip(a[2])];
         for y in ys..=ye {
             let py = y as f32 + 0.5;
             // The exact span of pixel centres inside all three edges on this row.
@@ -174,9 +176,9 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
             for i in 0..3 {
                 let ey = b[i] * py + c[i];
                 if a[i] > 0.0 {
-                    lo = lo.max(-ey / a[i]);
+                    lo = lo.max(ey * inv_a[i]);
                 } else if a[i] < 0.0 {
-                    hi = hi.min(-ey / a[i]);
+                    hi = hi.min(ey * inv_a[i]);
                 } else if ey < 0.0 {
                     empty = true;
                 }
@@ -203,6 +205,14 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
                 iz += gx;
             }
         }
+    }
+}
+
+fn neg_recip(v: f32) -> f32 {
+    if v == 0.0 {
+        0.0
+    } else {
+        -1.0 / v
     }
 }
 
