@@ -44,6 +44,20 @@ pub struct PyWorld {
     inner: World,
 }
 
+impl PyWorld {
+    /// Renders the camera view with the GIL released, both image bands in parallel.
+    fn render_frame(&self, py: Python<'_>, native: bool, antialias: bool) -> PyResult<Frame> {
+        let world = &self.inner;
+        let opts = RenderOptions {
+            native,
+            antialias,
+            bands: 2,
+            ..RenderOptions::default()
+        };
+        enter_core(py, || Ok(world.render(&opts)))
+    }
+}
+
 #[pymethods]
 impl PyWorld {
     #[new]
@@ -83,14 +97,7 @@ impl PyWorld {
         native: bool,
         antialias: bool,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        let world = &self.inner;
-        let opts = RenderOptions {
-            native,
-            antialias,
-            bands: 2,
-            ..RenderOptions::default()
-        };
-        let frame = enter_core(py, || Ok(world.render(&opts)))?;
+        let frame = self.render_frame(py, native, antialias)?;
         rgb_to_py(py, frame)
     }
 
@@ -104,14 +111,7 @@ impl PyWorld {
         native: bool,
         antialias: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let world = &self.inner;
-        let opts = RenderOptions {
-            native,
-            antialias,
-            bands: 2,
-            ..RenderOptions::default()
-        };
-        let mut frame = enter_core(py, || Ok(world.render(&opts)))?;
+        let mut frame = self.render_frame(py, native, antialias)?;
         let (h, w) = (frame.height, frame.width);
         let d = PyDict::new(py);
         d.set_item(

@@ -146,7 +146,6 @@ impl Lighting {
             view,
             fog_lut,
             u2,
-            frame_seed,
             bounds,
         };
         let rows_per = view.height.div_ceil(bands.max(1)).max(1);
@@ -159,6 +158,29 @@ impl Lighting {
                 .enumerate()
                 .for_each(|(i, (rgb, depth))| ctx.rows(i * rows_per, rgb, depth, w));
         }
+        self.rain_streaks(rgb, view.width, view.height, frame_seed);
+    }
+
+    /// A colour seen through rain: contrast lowered toward its grey.
+    pub fn rainy(&self, c: [f32; 3]) -> [f32; 3] {
+        let g = (c[0] + c[1] + c[2]) / 3.0;
+        mix(c, [g; 3], 0.35 * self.rain)
+    }
+
+    /// Thin falling streaks, about 0.4% of the pixels at full rain, deterministic in the seed.
+    fn rain_streaks(&self, rgb: &mut [u8], w: usize, h: usize, frame_seed: u64) {
+        let n = (self.rain * 0.004 * (w * h) as f32 / 8.0) as u32;
+        let len = (h / 21).max(4);
+        let seed = frame_seed as u32 ^ (frame_seed >> 32) as u32;
+        for i in 0..n {
+            let x = hash32(i, 1, seed) as usize % w;
+            let y0 = hash32(i, 2, seed) as usize % h;
+            for y in y0..(y0 + len).min(h) {
+                let k = 3 * (y * w + x);
+                let c = blend([rgb[k], rgb[k + 1], rgb[k + 2]], [204, 209, 217], 90);
+                rgb[k..k + 3].copy_from_slice(&c);
+            }
+        }
     }
 }
 
@@ -167,7 +189,6 @@ struct FinishCtx<'a> {
     view: &'a View,
     fog_lut: Vec<u16>,
     u2: Vec<f32>,
-    frame_seed: u64,
     bounds: [f32; 4],
 }
 
@@ -200,18 +221,13 @@ impl FinishCtx<'_> {
         let dy = rot.apply_inverse(Vec3::new(0.0, 1.0 / view.fy, 0.0));
         let b = self.bounds;
         let g = l.lambert(Vec3::new(0.0, 0.0, 1.0)) * l.wet_darkening;
-        let lot = u8c([0.4 * g, 0.43 * g, 0.34 * g]);
-        let grass = u8c([0.3 * g, 0.38 * g, 0.2 * g]);
+        let lot = u8c(l.rainy([0.4 * g, 0.43 * g, 0.34 * g]));
+        let grass = u8c(l.rainy([0.3 * g, 0.38 * g, 0.2 * g]));
         let fog_c = u8c(l.fog_color);
-        let rain_w = (0.35 * l.rain * 256.0) as u16;
         // The sky gradient by elevation, tabulated; the sun is added only near its direction.
         let sky_lut: Vec<[u8; 3]> = (0..SKY_LUT)
-            .map(|i| u8c(l.gradient(i as f32 / (SKY_LUT - 1) as f32)))
+            .map(|i| u8c(l.rainy(l.gradient(i as f32 / (SKY_LUT - 1) as f32))))
             .collect();
-        // Streak probability out of 1024 (the top ten bits of a hash).
-        let streak_cut = (l.rain * 14.3) as u64;
-        let streak_c = [204, 209, 217];
-        let seed = self.frame_seed as u32 ^ (self.frame_seed >> 32) as u32;
         let lut = &self.fog_lut;
         let fog = |d: f32| lut[(d.max(0.0) as usize).min(FOG_LUT - 1)];
         for (r, (rgb_row, depth_row)) in rgb
@@ -226,15 +242,15 @@ impl FinishCtx<'_> {
                 .chunks_exact_mut(3)
                 .zip(depth_row.iter_mut())
                 .zip(self.u2.iter());
-            for (x, ((px, z), u2)) in pixels.enumerate() {
+            for ((px, z), u2) in pixels {
                 let len = (1.0 + v2 + u2).sqrt();
-                let mut c = if z.is_finite() {
+                let c = if z.is_finite() {
                     let f = fog(*z * len);
                     if f == 0 {
-                        [px[0], px[1], px[2]]
-                    } else {
-                        blend([px[0], px[1], px[2]], fog_c, f)
+                        here += dx;
+                        continue; // clear air: the drawn colour stands
                     }
+                    blend([px[0], px[1], px[2]], fog_c, f)
                 } else if here.z < -1e-4 && o.z > 0.0 {
                     // The ground plane: lots inside the town, fields beyond.
                     let t = -o.z / here.z;
@@ -245,21 +261,12 @@ impl FinishCtx<'_> {
                 } else {
                     let d = here / len;
                     if d.dot(l.sun) > 0.96 {
-                        u8c(l.sky(d))
+                        u8c(l.rainy(l.sky(d)))
                     } else {
                         sky_lut[((d.z.max(0.0)) * (SKY_LUT - 1) as f32) as usize]
                     }
                 };
                 here += dx;
-                if rain_w > 0 {
-                    // Rain: lower contrast toward grey, and thin streaks 8 pixels long.
-                    let grey = ((u32::from(c[0]) + u32::from(c[1]) + u32::from(c[2])) / 3) as u8;
-                    c = blend(c, [grey; 3], rain_w);
-                    let h = hash32(x as u32, (y as u32 + 7 * x as u32) >> 3, seed);
-                    if u64::from(h >> 22) < streak_cut {
-                        c = blend(c, streak_c, 90);
-                    }
-                }
                 px.copy_from_slice(&c);
             }
         }

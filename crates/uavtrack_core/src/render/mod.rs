@@ -379,6 +379,7 @@ fn draw_into(scene: &Scene<'_>, view: &View, bands: usize, buf: Buffers<'_>) {
             let k = light.wet_darkening;
             c = [c[0] * k, c[1] * k, c[2] * k];
         }
+        let c = light.rainy(c);
         Some(to_u8(c))
     };
     let mut screen: Vec<ScreenTri> = Vec::with_capacity(8192);

@@ -193,14 +193,17 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
                 continue;
             }
             let xe = hi as usize;
-            let row = (y - y0) * width;
+            let (k0, k1) = ((y - y0) * width + xs, (y - y0) * width + xe + 1);
             let mut iz = gx * (xs as f32 + 0.5) + gy * py + g0;
-            for x in xs..=xe {
-                let k = row + x;
-                if iz > buf.depth[k] {
-                    buf.depth[k] = iz;
-                    buf.ids[k] = t.id;
-                    buf.color[3 * k..3 * k + 3].copy_from_slice(&t.color);
+            let span = buf.depth[k0..k1]
+                .iter_mut()
+                .zip(&mut buf.ids[k0..k1])
+                .zip(buf.color[3 * k0..3 * k1].chunks_exact_mut(3));
+            for ((d, id), px) in span {
+                if iz > *d {
+                    *d = iz;
+                    *id = t.id;
+                    px.copy_from_slice(&t.color);
                 }
                 iz += gx;
             }
