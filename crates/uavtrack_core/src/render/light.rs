@@ -229,7 +229,8 @@ impl FinishCtx<'_> {
             .map(|i| u8c(l.rainy(l.gradient(i as f32 / (SKY_LUT - 1) as f32))))
             .collect();
         let lut = &self.fog_lut;
-        let fog = |d: f32| lut[(d.max(0.0) as usize).min(FOG_LUT - 1)];
+        // Clamping first lets the float-to-int cast skip its saturation checks.
+        let fog = |d: f32| lut[d.clamp(0.0, (FOG_LUT - 1) as f32) as usize];
         for (r, (rgb_row, depth_row)) in rgb
             .chunks_exact_mut(3 * w)
             .zip(depth.chunks_exact_mut(w))
@@ -259,11 +260,11 @@ impl FinishCtx<'_> {
                     *z = t;
                     blend(if inside { lot } else { grass }, fog_c, fog(t * len))
                 } else {
-                    let d = here / len;
-                    if d.dot(l.sun) > 0.96 {
-                        u8c(l.rainy(l.sky(d)))
+                    let inv = 1.0 / len;
+                    if here.dot(l.sun) * inv > 0.96 {
+                        u8c(l.rainy(l.sky(here * inv)))
                     } else {
-                        sky_lut[((d.z.max(0.0)) * (SKY_LUT - 1) as f32) as usize]
+                        sky_lut[((here.z * inv).clamp(0.0, 1.0) * (SKY_LUT - 1) as f32) as usize]
                     }
                 };
                 here += dx;

@@ -393,8 +393,8 @@ fn draw_into(scene: &Scene<'_>, view: &View, bands: usize, buf: Buffers<'_>) {
         {
             continue;
         }
-        // Window bands and lane dashes shrink below three pixels beyond this distance.
-        let detail_range = view.fx * 3.2 / 3.0;
+        // Window bands and lane dashes shrink below four pixels beyond this distance.
+        let detail_range = view.fx * 3.2 / 4.0;
         let dist = (centre - view.cam.origin).length() - radius;
         let skip = skip_always | if dist > detail_range { DETAIL } else { 0 };
         view.project_tris(&chunk.mesh.tris, skip, &shade, &mut screen);

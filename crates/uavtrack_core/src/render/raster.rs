@@ -119,6 +119,13 @@ impl View {
         if xmax < 0.0 || ymax < 0.0 || xmin >= w || ymin >= h {
             return;
         }
+        // Rows and columns whose pixel centres (k + 0.5) the bounding box spans; a triangle
+        // between centres covers no pixel at all.
+        let (ry0, ry1) = (ceil_pos(ymin - 0.5), (ymax - 0.5).min(h - 1.0));
+        let (cx0, cx1) = (ceil_pos(xmin - 0.5), (xmax - 0.5).min(w - 1.0));
+        if ry1 < 0.0 || cx1 < 0.0 || ry0 as f32 > ry1 || cx0 as f32 > cx1 {
+            return;
+        }
         let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
         if area.abs() < 1e-9 {
             return;
@@ -131,8 +138,8 @@ impl View {
             iz: [a.2, b.2, c.2],
             color,
             id,
-            ymin: ymin.max(0.0) as usize,
-            ymax: ceil_pos(ymax.min(h - 1.0)).min(self.height - 1),
+            ymin: ry0,
+            ymax: (ry1 as usize).min(self.height - 1),
         });
     }
 }
