@@ -173,11 +173,15 @@ pub fn render_camera_into(
     let (fw, fh, content_w, content_h, offset_y) = layout(camera, opts);
     let view = camera_view(camera, uav, opts);
     // Zero padding above and below the content (the letterbox); depth there is "nothing".
-    frame.width = fw;
-    frame.height = fh;
-    reset(&mut frame.rgb, fw * fh * 3, 0);
-    reset(&mut frame.depth, fw * fh, f32::INFINITY);
-    reset(&mut frame.ids, fw * fh, 0);
+    // A frame of the same size is reused as it is: its padding is untouched by drawing, and
+    // every content pixel is written again below.
+    if (frame.width, frame.height, frame.rgb.len()) != (fw, fh, fw * fh * 3) {
+        frame.width = fw;
+        frame.height = fh;
+        reset(&mut frame.rgb, fw * fh * 3, 0);
+        reset(&mut frame.depth, fw * fh, f32::INFINITY);
+        reset(&mut frame.ids, fw * fh, 0);
+    }
     let (start, n) = (offset_y * fw, content_w * content_h);
     let (rgb, depth, ids) = (
         &mut frame.rgb[start * 3..(start + n) * 3],
@@ -192,6 +196,7 @@ pub fn render_camera_into(
     } else {
         // The content rows are contiguous in the padded frame: draw straight into them.
         depth.fill(0.0);
+        ids.fill(0);
         draw_into(
             scene,
             &view,
@@ -382,7 +387,49 @@ fn draw_into(scene: &Scene<'_>, view: &View, bands: usize, buf: Buffers<'_>) {
         let c = light.rainy(c);
         Some(to_u8(c))
     };
-    let mut screen: Vec<ScreenTri> = Vec::with_capacity(8192);
+    // Per-thread scratch lists: a frame's triangles are rebuilt every frame, their memory is not.
+    thread_local! {
+        static SCRATCH: std::cell::RefCell<(Vec<ScreenTri>, Mesh)> = std::cell::RefCell::new((Vec::new(), Mesh::default()));
+    }
+    SCRATCH.with(|cell| {
+        // A frame drawn while this thread waits inside another frame's parallel fill (rayon
+        // work stealing) finds the scratch taken and uses lists of its own.
+        let mut own = (Vec::new(), Mesh::default());
+        let mut guard = cell.try_borrow_mut();
+        let (screen, actor_tris) = match guard.as_deref_mut() {
+            Ok(lists) => lists,
+            Err(_) => &mut own,
+        };
+        screen.clear();
+        actor_tris.tris.clear();
+        draw_lists(scene, view, &frustum, night, &shade, screen, actor_tris);
+        let Buffers { color, depth, ids } = buf;
+        fill(
+            screen,
+            view.width,
+            view.height,
+            bands,
+            Buffers {
+                color: &mut *color,
+                depth: &mut *depth,
+                ids,
+            },
+        );
+        light.finish(view, color, depth, scene.frame_seed, scene.bounds, bands);
+    });
+}
+
+/// Projects the visible static chunks and actors into `screen`.
+#[allow(clippy::too_many_arguments)]
+fn draw_lists(
+    scene: &Scene<'_>,
+    view: &View,
+    frustum: &Frustum,
+    night: bool,
+    shade: &dyn Fn(&Tri) -> Option<[u8; 3]>,
+    screen: &mut Vec<ScreenTri>,
+    actor_tris: &mut Mesh,
+) {
     let mesh = scene.mesh;
     let skip_always = if night { 0 } else { NIGHT_ONLY };
     for chunk in &mesh.chunks {
@@ -397,9 +444,8 @@ fn draw_into(scene: &Scene<'_>, view: &View, bands: usize, buf: Buffers<'_>) {
         let detail_range = view.fx * 3.2 / 4.0;
         let dist = (centre - view.cam.origin).length() - radius;
         let skip = skip_always | if dist > detail_range { DETAIL } else { 0 };
-        view.project_tris(&chunk.mesh.tris, skip, &shade, &mut screen);
+        view.project_tris(&chunk.mesh.tris, skip, shade, screen);
     }
-    let mut actor_tris = Mesh::default();
     for (i, a) in scene.actors.iter().enumerate() {
         let r = a.half.length();
         if (a.pose.position() - view.cam.origin).length() - r > view.far
@@ -407,26 +453,12 @@ fn draw_into(scene: &Scene<'_>, view: &View, bands: usize, buf: Buffers<'_>) {
         {
             continue;
         }
-        actor_mesh(a, i as u32 + 1, &mut actor_tris);
+        actor_mesh(a, i as u32 + 1, actor_tris);
     }
     if let Some(o) = scene.overlay {
         actor_tris.extend(o);
     }
-    view.project_tris(&actor_tris.tris, skip_always, &shade, &mut screen);
-
-    let Buffers { color, depth, ids } = buf;
-    fill(
-        &screen,
-        view.width,
-        view.height,
-        bands,
-        Buffers {
-            color: &mut *color,
-            depth: &mut *depth,
-            ids,
-        },
-    );
-    light.finish(view, color, depth, scene.frame_seed, scene.bounds, bands);
+    view.project_tris(&actor_tris.tris, skip_always, shade, screen);
 }
 
 /// Box-filters a supersampled frame down by `ss` (depth: nearest of the block; ids: the

@@ -211,3 +211,34 @@ fn antialiasing_keeps_the_frame_size() {
     );
     assert_eq!((f.width, f.height, f.rgb.len()), (224, 224, 224 * 224 * 3));
 }
+
+#[test]
+fn a_reused_frame_equals_a_fresh_one() {
+    let mesh = wall_mesh();
+    let w = noon();
+    let cam = CameraModel::default();
+    let opts = RenderOptions::default();
+    let (a, b) = ([red_box_actor(8.0, 0.0)], [red_box_actor(6.0, -3.0)]);
+    let mut reused = Frame::default();
+    render_camera_into(
+        &scene_with(&mesh, &a, &w),
+        &cam,
+        &Pose4::new(0.0, 0.0, 5.0, 0.0),
+        &opts,
+        &mut reused,
+    );
+    render_camera_into(
+        &scene_with(&mesh, &b, &w),
+        &cam,
+        &Pose4::new(1.0, 2.0, 3.0, 0.3),
+        &opts,
+        &mut reused,
+    );
+    let fresh = render_camera(
+        &scene_with(&mesh, &b, &w),
+        &cam,
+        &Pose4::new(1.0, 2.0, 3.0, 0.3),
+        &opts,
+    );
+    assert_eq!(reused, fresh);
+}
