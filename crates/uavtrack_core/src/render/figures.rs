@@ -11,7 +11,10 @@ const TYRE: [f32; 3] = [0.06, 0.06, 0.07];
 const GLASS: [f32; 3] = [0.12, 0.15, 0.2];
 
 /// The figure of one actor, its triangles tagged with `id`.
-pub fn actor_mesh(a: &Actor, id: u32, m: &mut Mesh) {
+///
+/// Without `detail` (a figure a few pixels tall) only the parts that carry its colour and
+/// shape are drawn: a car's body and cabin, a walker's legs, torso and head.
+pub fn actor_mesh(a: &Actor, id: u32, m: &mut Mesh, detail: bool) {
     // The figure stands on the ground: build it in a frame at the box's foot.
     let foot = Pose4::new(a.pose.x, a.pose.y, a.pose.z - a.half.z, a.pose.yaw);
     let body = rgb(a.attrs.color);
@@ -51,6 +54,9 @@ pub fn actor_mesh(a: &Actor, id: u32, m: &mut Mesh) {
                 0,
                 false,
             );
+            if !detail {
+                return;
+            }
             for (sx, sy) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
                 m.cuboid(
                     &foot,
@@ -170,6 +176,39 @@ pub fn actor_mesh(a: &Actor, id: u32, m: &mut Mesh) {
                 Vec3::splat(0.13),
                 head,
                 id,
+            );
+        }
+        ActorKind::Pedestrian if !detail => {
+            let legs = a.half.z * 0.9;
+            let half_w = a.half.y * 0.8;
+            m.cuboid(
+                &foot,
+                Vec3::new(0.0, 0.0, legs * 0.5),
+                Vec3::new(0.08, half_w * 0.6, legs * 0.5),
+                second,
+                id,
+                0,
+                false,
+            );
+            let torso = a.half.z * 0.75;
+            m.cuboid(
+                &foot,
+                Vec3::new(0.0, 0.0, legs + torso * 0.5),
+                Vec3::new(0.1, half_w, torso * 0.5),
+                body,
+                id,
+                0,
+                false,
+            );
+            let head = a.half.z * 2.0 - legs - torso;
+            m.cuboid(
+                &foot,
+                Vec3::new(0.0, 0.0, legs + torso + head * 0.5),
+                Vec3::splat(head * 0.45),
+                skin,
+                id,
+                0,
+                false,
             );
         }
         ActorKind::Pedestrian => pedestrian(m, &foot, a, id, body, second, skin),

@@ -257,7 +257,7 @@ pub fn solo_coverage(
 ) -> usize {
     let view = camera_view(camera, uav, opts);
     let mut m = Mesh::default();
-    actor_mesh(actor, index as u32 + 1, &mut m);
+    actor_mesh(actor, index as u32 + 1, &mut m, figure_detail(&view, actor));
     let mut screen = Vec::with_capacity(m.tris.len());
     view.project_tris(&m.tris, NIGHT_ONLY, &|_| Some([255, 255, 255]), &mut screen);
     let (w, h) = (view.width, view.height);
@@ -419,6 +419,12 @@ fn draw_into(scene: &Scene<'_>, view: &View, bands: usize, buf: Buffers<'_>) {
     });
 }
 
+/// Whether an actor stands tall enough in this view (about 24 pixels) to draw its details.
+fn figure_detail(view: &View, a: &Actor) -> bool {
+    let d = (a.pose.position() - view.cam.origin).length().max(0.1);
+    view.fx * a.half.z * 2.0 / d >= 24.0
+}
+
 /// Projects the visible static chunks and actors into `screen`.
 #[allow(clippy::too_many_arguments)]
 fn draw_lists(
@@ -453,7 +459,7 @@ fn draw_lists(
         {
             continue;
         }
-        actor_mesh(a, i as u32 + 1, actor_tris);
+        actor_mesh(a, i as u32 + 1, actor_tris, figure_detail(view, a));
     }
     if let Some(o) = scene.overlay {
         actor_tris.extend(o);
