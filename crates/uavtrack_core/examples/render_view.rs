@@ -3,7 +3,7 @@
 use std::io::Write;
 use uavtrack_core::actors::TargetType;
 use uavtrack_core::episode::{EpisodeSpec, SamplerOptions};
-use uavtrack_core::render::{render_camera, RenderOptions, Scene};
+use uavtrack_core::render::RenderOptions;
 use uavtrack_core::scoring::DistanceCategory;
 use uavtrack_core::world::{World, WorldConfig};
 
@@ -27,24 +27,15 @@ fn main() {
     }
     let w = World::new(spec, WorldConfig::default()).unwrap();
     let native = a.get(5).map(|s| s == "native").unwrap_or(false);
-    let mesh = uavtrack_core::render::static_mesh(&w.town);
-    let scene = Scene {
-        mesh: &mesh,
-        bounds: w.town.bounds,
-        actors: &w.actors.list,
-        weather: &w.spec.weather,
-        overlay: None,
-        frame_seed: 0,
-    };
     let opts = RenderOptions {
         native,
         ..Default::default()
     };
     let t0 = std::time::Instant::now();
     let n = 200;
-    let mut f = render_camera(&scene, &w.config.camera, &w.uav.pose, &opts);
+    let mut f = w.render(&opts);
     for _ in 0..n {
-        f = render_camera(&scene, &w.config.camera, &w.uav.pose, &opts);
+        f = w.render(&opts);
     }
     eprintln!(
         "{:.3} ms/frame; target pixels {}; weather {:?}",

@@ -56,6 +56,18 @@ pub struct Frame {
 }
 
 impl Frame {
+    /// A `width` x `height` frame of zeros (depth zero: the rasterizer's "nothing yet").
+    pub fn blank(width: usize, height: usize) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            rgb: vec![0; n * 3],
+            depth: vec![0.0; n],
+            ids: vec![0; n],
+        }
+    }
+
     /// Number of pixels showing actor `index`.
     pub fn pixels_of(&self, index: usize) -> usize {
         let id = index as u32 + 1;
@@ -261,19 +273,19 @@ pub fn solo_coverage(
     let mut screen = Vec::with_capacity(m.tris.len());
     view.project_tris(&m.tris, NIGHT_ONLY, &|_| Some([255, 255, 255]), &mut screen);
     let (w, h) = (view.width, view.height);
-    let (mut rgb, mut depth, mut ids) = (vec![0; w * h * 3], vec![0.0; w * h], vec![0; w * h]);
+    let mut f = Frame::blank(w, h);
     fill(
         &screen,
         w,
         h,
         1,
         Buffers {
-            color: &mut rgb,
-            depth: &mut depth,
-            ids: &mut ids,
+            color: &mut f.rgb,
+            depth: &mut f.depth,
+            ids: &mut f.ids,
         },
     );
-    let covered = ids.iter().filter(|&&i| i != 0).count();
+    let covered = f.ids.iter().filter(|&&i| i != 0).count();
     let ss = if opts.antialias { 4 } else { 1 };
     covered.div_ceil(ss)
 }
@@ -341,14 +353,7 @@ pub fn render_topdown(scene: &Scene<'_>, size: usize) -> Frame {
 }
 
 fn draw(scene: &Scene<'_>, view: &View, bands: usize) -> Frame {
-    let (w, h) = (view.width, view.height);
-    let mut frame = Frame {
-        width: w,
-        height: h,
-        rgb: vec![0; w * h * 3],
-        depth: vec![0.0; w * h],
-        ids: vec![0; w * h],
-    };
+    let mut frame = Frame::blank(view.width, view.height);
     draw_into(
         scene,
         view,
@@ -471,13 +476,7 @@ fn draw_lists(
 /// top-left sample).
 fn downsample(f: &Frame, ss: usize) -> Frame {
     let (w, h) = (f.width / ss, f.height / ss);
-    let mut out = Frame {
-        width: w,
-        height: h,
-        rgb: vec![0; w * h * 3],
-        depth: vec![0.0; w * h],
-        ids: vec![0; w * h],
-    };
+    let mut out = Frame::blank(w, h);
     let n = (ss * ss) as u32;
     for y in 0..h {
         for x in 0..w {
