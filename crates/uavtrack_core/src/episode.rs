@@ -285,7 +285,16 @@ impl Default for SamplerOptions {
 
 /// The actors of an episode as the world builds them (spawn, then look-alike pass).
 pub fn episode_actors(town: &Town, seed: u64, target: usize, keep: f32) -> Actors {
-    let mut actors = Actors::spawn(town, &mut Rng::stream(seed, "actors"));
+    with_distinct_target(
+        Actors::spawn(town, &mut Rng::stream(seed, "actors")),
+        seed,
+        target,
+        keep,
+    )
+}
+
+/// The look-alike pass of [`episode_actors`] on already spawned actors.
+fn with_distinct_target(mut actors: Actors, seed: u64, target: usize, keep: f32) -> Actors {
     actors.make_target_distinct(target, keep, &mut Rng::stream(seed, "lookalikes"));
     actors
 }
@@ -351,7 +360,8 @@ impl EpisodeSpec {
         let d_max = distance.max_distance(target_type);
         let generic = rng.chance(options.generic_phrase);
         for &target in candidates.iter().take(12) {
-            let actors = episode_actors(&town, seed, target, options.lookalike_keep);
+            // The spawn is the same for every candidate: reuse it rather than spawn again.
+            let actors = with_distinct_target(base.clone(), seed, target, options.lookalike_keep);
             let t = &actors.list[target];
             for _ in 0..30 {
                 let offset = InitialOffset::sample(target_type, distance, &mut rng);
