@@ -28,6 +28,7 @@ def sample_spec(
     horizon: int = 500,
     tolerance: int = 15,
     d_min: float = 0.0,
+    phrase: str | None = None,
 ) -> Spec:
     """Samples one episode: target, instruction, start pose and weather, deterministic in `seed`.
 
@@ -41,6 +42,9 @@ def sample_spec(
         horizon: Steps of a successful episode (the paper's appendix: 500).
         tolerance: Consecutive untracked steps that make a fatal failure (15).
         d_min: Lower bound of the tracking distance range in metres.
+        phrase: Ask for a target with this attribute phrase (a seen phrase, for example
+            ``"red bicycle"``; a plain ``"vehicle"`` or ``"pedestrian"`` takes any actor of
+            the type). An episode without such an actor is a :class:`SamplingError`.
 
     Returns:
         The spec as a JSON-compatible dict.
@@ -48,7 +52,7 @@ def sample_spec(
     Raises:
         UnknownTownError: `town` is not a known town.
         InvalidParameterError: another argument is out of range.
-        SamplingError: no valid start pose could be found.
+        SamplingError: no valid start pose (or no actor with `phrase`) could be found.
     """
     text = _core.sample_spec(
         town,
@@ -60,6 +64,7 @@ def sample_spec(
         horizon=horizon,
         tolerance=tolerance,
         d_min=d_min,
+        phrase=phrase,
     )
     return json.loads(text)
 
@@ -109,7 +114,8 @@ def episode_grid(
 ) -> list[Spec]:
     """A deterministic list of episodes, `episodes_per_cell` per (target, distance) cell.
 
-    The episodes of a cell are spread round-robin over `towns`.
+    The episodes of a cell are spread round-robin over `towns`, each cell starting one town
+    further, so that even a few episodes per cell visit every town.
 
     Episode ``k`` of cell ``c`` gets seed ``seed * 1_000_000 + c * 10_000 + k``, so adding
     towns or cells never changes the other episodes.
@@ -123,7 +129,7 @@ def episode_grid(
     specs: list[Spec] = []
     for c, (target, distance) in enumerate((t, d) for t in targets for d in distances):
         for k in range(episodes_per_cell):
-            town = towns[k % len(towns)]
+            town = towns[(c + k) % len(towns)]
             specs.append(
                 sample_spec(town, seed * 1_000_000 + c * 10_000 + k, target, distance, **options)
             )

@@ -47,6 +47,44 @@ pub const CAR_PAINTS: [([u8; 3], f32); 20] = [
     ([228, 128, 168], 1.0),  // pink
 ];
 
+/// Bicycle frames: fewer paints than cars (the seen vocabulary names nine bicycle colours).
+pub const BICYCLE_PAINTS: [([u8; 3], f32); 9] = [
+    ([14, 14, 16], 5.0),    // black
+    ([240, 240, 236], 3.0), // white
+    ([128, 128, 130], 2.0), // gray
+    ([195, 30, 32], 4.0),   // red
+    ([38, 88, 195], 4.0),   // blue
+    ([38, 155, 62], 2.0),   // green
+    ([232, 206, 45], 1.5),  // yellow
+    ([238, 120, 24], 1.5),  // orange
+    ([122, 170, 224], 1.5), // light blue
+];
+
+/// Motorcycle tanks and fairings (nine colours in the seen vocabulary).
+pub const MOTORCYCLE_PAINTS: [([u8; 3], f32); 9] = [
+    ([12, 12, 14], 6.0),    // black
+    ([244, 244, 240], 2.0), // white
+    ([186, 189, 193], 2.0), // silver
+    ([192, 26, 30], 3.0),   // red
+    ([116, 18, 24], 1.5),   // dark red
+    ([236, 118, 25], 2.5),  // orange
+    ([36, 152, 60], 2.0),   // green
+    ([36, 86, 192], 2.0),   // blue
+    ([69, 71, 75], 3.0),    // dark gray
+];
+
+/// The colour names a palette's paints are called by, in palette order without repeats.
+pub fn palette_names(palette: &[([u8; 3], f32)]) -> Vec<&'static str> {
+    let mut names: Vec<&'static str> = Vec::with_capacity(palette.len());
+    for (rgb, _) in palette {
+        let name = color_name(*rgb);
+        if !names.contains(&name) {
+            names.push(name);
+        }
+    }
+    names
+}
+
 /// Relative luminance in [0, 1] (Rec. 709 weights on the gamma-encoded values).
 pub fn luminance(rgb: [u8; 3]) -> f32 {
     (0.2126 * rgb[0] as f32 + 0.7152 * rgb[1] as f32 + 0.0722 * rgb[2] as f32) / 255.0
@@ -112,9 +150,22 @@ mod tests {
     }
 
     #[test]
-    fn every_paint_has_a_name() {
-        let names: std::collections::BTreeSet<_> =
-            CAR_PAINTS.iter().map(|p| color_name(p.0)).collect();
-        assert!(names.len() >= 15, "{names:?}");
+    fn every_paint_has_its_own_name() {
+        // Each palette entry is one distinct name: the vocabulary counts depend on it.
+        assert_eq!(palette_names(&CAR_PAINTS).len(), CAR_PAINTS.len());
+        assert_eq!(palette_names(&BICYCLE_PAINTS).len(), BICYCLE_PAINTS.len());
+        assert_eq!(
+            palette_names(&MOTORCYCLE_PAINTS).len(),
+            MOTORCYCLE_PAINTS.len()
+        );
+        let bikes = palette_names(&BICYCLE_PAINTS);
+        assert!(
+            ["red", "blue"].iter().all(|c| bikes.contains(c)),
+            "{bikes:?}"
+        );
+        let motos = palette_names(&MOTORCYCLE_PAINTS);
+        for c in ["black", "orange", "green", "dark gray"] {
+            assert!(motos.contains(&c), "{c} not in {motos:?}");
+        }
     }
 }

@@ -339,13 +339,51 @@ impl EpisodeSpec {
         distance: DistanceCategory,
         options: &SamplerOptions,
     ) -> Result<Self> {
+        Self::sample_for(town_name, seed, target_type, distance, options, None)
+    }
+
+    /// [`Self::sample`], optionally for a given phrase: the target is then an actor of the
+    /// episode with that attribute phrase (any actor of the type for a plain class name), and
+    /// the instruction uses it. Episodes without such an actor are a sampling error.
+    pub fn sample_for(
+        town_name: &str,
+        seed: u64,
+        target_type: TargetType,
+        distance: DistanceCategory,
+        options: &SamplerOptions,
+        phrase: Option<&str>,
+    ) -> Result<Self> {
         options.scoring.validate()?;
+        if let Some(p) = phrase {
+            let known = crate::instructions::seen_phrases(target_type);
+            if !known.iter().any(|k| k == p) {
+                return Err(invalid(
+                    "phrase",
+                    format!("{p:?}"),
+                    &format!(
+                        "a seen {} phrase ({})",
+                        target_type.as_str(),
+                        known.join(", ")
+                    ),
+                ));
+            }
+        }
         let town = Town::get(town_name)?;
         let mut rng = Rng::stream(seed, "sampler");
         let base = Actors::spawn(&town, &mut Rng::stream(seed, "actors"));
+        let wanted = |i: usize| match phrase {
+            Some(p) if !crate::instructions::is_plain(p) => base.list[i].attrs.phrase() == p,
+            _ => true,
+        };
         let mut candidates: Vec<usize> = (0..base.list.len())
-            .filter(|&i| base.list[i].attrs.kind.target_type() == target_type)
+            .filter(|&i| base.list[i].attrs.kind.target_type() == target_type && wanted(i))
             .collect();
+        if candidates.is_empty() {
+            return Err(CoreError::Sampling {
+                what: format!("{town_name} seed {seed} {}", phrase.unwrap_or("")),
+                why: "no actor of the episode has that phrase".into(),
+            });
+        }
         // Shuffle, then prefer targets whose phrase nobody else shares.
         for i in (1..candidates.len()).rev() {
             candidates.swap(i, rng.below(i + 1));
@@ -358,7 +396,10 @@ impl EpisodeSpec {
         };
         candidates.sort_by_key(|&i| phrase_count(i) > 1);
         let d_max = distance.max_distance(target_type);
-        let generic = rng.chance(options.generic_phrase);
+        // The draw is always made so that the random stream does not depend on the distance;
+        // plain class names are never paired with the close distance (see `instructions`).
+        let generic = rng.chance(options.generic_phrase)
+            && crate::instructions::pairs_with(target_type.as_str(), distance);
         for &target in candidates.iter().take(12) {
             // The spawn is the same for every candidate: reuse it rather than spawn again.
             let actors = with_distinct_target(base.clone(), seed, target, options.lookalike_keep);
@@ -369,10 +410,10 @@ impl EpisodeSpec {
                 if !start_is_valid(&town, &actors, target, &pose, d_max) {
                     continue;
                 }
-                let phrase = if generic {
-                    t.attrs.generic_phrase().to_string()
-                } else {
-                    t.attrs.phrase()
+                let phrase = match phrase {
+                    Some(p) => p.to_string(),
+                    None if generic => t.attrs.generic_phrase().to_string(),
+                    None => t.attrs.phrase(),
                 };
                 return Ok(Self {
                     version: SPEC_VERSION,

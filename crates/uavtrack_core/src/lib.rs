@@ -8,6 +8,7 @@ pub mod error;
 pub mod expert;
 pub mod feed;
 pub mod geometry;
+pub mod instructions;
 pub mod render;
 pub mod rng;
 pub mod runner;

@@ -41,7 +41,7 @@ fn parse_distance(s: &str) -> Result<DistanceCategory> {
 
 /// Samples an episode spec; returns it as JSON.
 #[pyfunction]
-#[pyo3(signature = (town, seed, target_type, distance, *, generic_phrase = 0.1, lookalike_keep = 0.15, horizon = 500, tolerance = 15, d_min = 0.0))]
+#[pyo3(signature = (town, seed, target_type, distance, *, generic_phrase = 0.1, lookalike_keep = 0.15, horizon = 500, tolerance = 15, d_min = 0.0, phrase = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn sample_spec(
     py: Python<'_>,
@@ -54,6 +54,7 @@ pub fn sample_spec(
     horizon: u32,
     tolerance: u32,
     d_min: f32,
+    phrase: Option<&str>,
 ) -> PyResult<String> {
     enter_core(py, || {
         if !(0.0..=1.0).contains(&generic_phrase) {
@@ -79,15 +80,23 @@ pub fn sample_spec(
                 d_min,
             },
         };
-        EpisodeSpec::sample(
+        EpisodeSpec::sample_for(
             town,
             seed,
             parse_target(target_type)?,
             parse_distance(distance)?,
             &options,
+            phrase,
         )
         .map(|s| s.to_json())
     })
+}
+
+/// The seen instruction vocabulary as JSON: a list of {target_type, phrase, distance,
+/// instruction}.
+#[pyfunction]
+pub fn seen_instructions() -> String {
+    serde_json::to_string(&uavtrack_core::instructions::seen_instructions()).unwrap_or_default()
 }
 
 /// Validates a spec JSON and returns it normalised.

@@ -26,6 +26,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<vec_world::PyVecWorld>()?;
     m.add_function(wrap_pyfunction!(episodes::sample_spec, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::validate_spec, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::seen_instructions, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::run_builtin, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::summarize, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::project_points, m)?)?;

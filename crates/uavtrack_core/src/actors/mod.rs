@@ -2,7 +2,7 @@
 //! motion (lane following with speed profiles and car following; walking, crossing, pausing),
 //! held as rapier kinematic bodies.
 
-use crate::colors::{color_name, CAR_PAINTS};
+use crate::colors::{color_name, BICYCLE_PAINTS, CAR_PAINTS, MOTORCYCLE_PAINTS};
 use crate::geometry::{Pose4, Vec3};
 use crate::rng::Rng;
 use crate::town::Town;
@@ -149,9 +149,19 @@ const CLOTHES: [[u8; 3]; 12] = [
     [230, 150, 170],
 ];
 
-fn paint(rng: &mut Rng) -> [u8; 3] {
-    let weights: Vec<f32> = CAR_PAINTS.iter().map(|p| p.1).collect();
-    CAR_PAINTS[rng.weighted(&weights)].0
+/// The paints a vehicle kind comes in (pedestrians have clothes, not paint).
+pub fn palette(kind: ActorKind) -> &'static [([u8; 3], f32)] {
+    match kind {
+        ActorKind::Bicycle => &BICYCLE_PAINTS,
+        ActorKind::Motorcycle => &MOTORCYCLE_PAINTS,
+        ActorKind::Car | ActorKind::Pedestrian => &CAR_PAINTS,
+    }
+}
+
+fn paint(kind: ActorKind, rng: &mut Rng) -> [u8; 3] {
+    let paints = palette(kind);
+    let weights: Vec<f32> = paints.iter().map(|p| p.1).collect();
+    paints[rng.weighted(&weights)].0
 }
 
 pub fn sample_vehicle_attributes(rng: &mut Rng) -> Attributes {
@@ -170,7 +180,7 @@ pub fn sample_vehicle_attributes(rng: &mut Rng) -> Attributes {
     };
     Attributes {
         kind,
-        color: paint(rng),
+        color: paint(kind, rng),
         secondary: *rng.pick(&CLOTHES),
         age: None,
         gender: None,
@@ -407,7 +417,7 @@ impl Actors {
                     self.list[i].half.z = fresh.size[2] * 0.5;
                     self.list[i].pose.z = fresh.size[2] * 0.5;
                 } else {
-                    a.color = paint(rng);
+                    a.color = paint(a.kind, rng);
                 }
                 if self.list[i].attrs.phrase() != phrase {
                     break;
