@@ -90,7 +90,7 @@ def test_cli_run_expert(tmp_path, capsys):
     )
     assert code == 0
     out = capsys.readouterr().out
-    assert "| Veh. |" in out and "| Ped. |" in out and "Far SR (%)" in out
+    assert "| expert | Veh. / Ped. |" in out and "| hover |" in out and "Far SR (%)" in out
     lines = (tmp_path / "expert.episodes.jsonl").read_text().splitlines()
     assert len(lines) == 4 and json.loads(lines[0])["town"] == "Town02"
     summary = json.loads((tmp_path / "summary.json").read_text())

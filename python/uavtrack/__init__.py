@@ -1,7 +1,8 @@
 """uavtrack: a fast, reproducible closed-loop benchmark for language-guided embodied UAV tracking.
 
 The Rust core (``uavtrack._core``) simulates the city, the UAV and the scoring; this package
-drives it: episode specs, Gymnasium environments, built-in policies and the CLI.
+drives it: episode specs, Gymnasium environments, the evaluation harness for ONNX policies,
+built-in policies, result tables and the CLI.
 """
 
 from __future__ import annotations
@@ -10,6 +11,10 @@ from . import errors
 from ._core import Town, camera_model, project_points, relative_pose
 from ._core import __version__ as __version__
 from .env import TrackingEnv, VecEnv, check_env
+from .harness import evaluate
+from .policy import BuiltinPolicy, OnnxPolicy, load_policy
+from .prompts import Prompt, all_prompts, seen_prompts, zero_shot_prompts
+from .results import EvaluationResults
 from .scoring import BUILTIN_POLICIES, run_builtin, summarize
 from .specs import (
     ALL_TOWNS,
@@ -22,6 +27,7 @@ from .specs import (
     sample_spec,
     spec_to_json,
 )
+from .suites import SUITES, Episode, build_suite
 
 Env = TrackingEnv
 
@@ -29,22 +35,34 @@ __all__ = [
     "ALL_TOWNS",
     "BUILTIN_POLICIES",
     "DISTANCES",
+    "BuiltinPolicy",
     "Env",
+    "Episode",
+    "EvaluationResults",
+    "OnnxPolicy",
+    "Prompt",
     "SEEN_TOWNS",
+    "SUITES",
     "TARGET_TYPES",
     "Town",
     "TrackingEnv",
     "UNSEEN_TOWNS",
     "VecEnv",
+    "all_prompts",
+    "build_suite",
     "camera_model",
     "check_env",
     "episode_grid",
     "errors",
+    "evaluate",
+    "load_policy",
     "project_points",
     "relative_pose",
     "resolve_towns",
     "run_builtin",
     "sample_spec",
+    "seen_prompts",
     "spec_to_json",
     "summarize",
+    "zero_shot_prompts",
 ]

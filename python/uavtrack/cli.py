@@ -11,10 +11,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .errors import UavTrackError
-from .report import cell_table
+from .errors import PolicyRuntimeError, UavTrackError
 from .scoring import BUILTIN_POLICIES, run_builtin, summarize
 from .specs import DISTANCES, TARGET_TYPES, episode_grid, resolve_towns
+from .suites import SUITES
+from .tables import overall_table
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -78,7 +79,8 @@ def cmd_run_expert(args: argparse.Namespace) -> int:
                 f"\n{policy} on {label} towns ({', '.join(towns)}): {len(results)} episodes, "
                 f"{steps} steps in {elapsed:.1f} s ({steps / max(elapsed, 1e-9):,.0f} steps/s)"
             )
-            print(cell_table(summary, args.targets, args.distances))
+            table = overall_table([(policy, summary)], policy, label, args.targets, args.distances)
+            print("\n".join(table.markdown().splitlines()[2:]))
     if out:
         (out / "summary.json").write_text(json.dumps(report, indent=2))
         print(f"\nwrote {out / 'summary.json'}")
@@ -128,6 +130,89 @@ def cmd_render(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    """Evaluates a policy on a suite and prints the paper's tables."""
+    from .harness import evaluate
+
+    results = evaluate(
+        args.policy,
+        args.suite,
+        towns=resolve_towns(args.towns) if args.towns else None,
+        targets=args.targets,
+        distances=args.distances,
+        episodes_per_cell=args.episodes_per_cell,
+        quick=args.quick,
+        seed=args.seed,
+        batch=args.batch,
+        out=args.out,
+        run=args.run,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        device=args.device,
+        threads=args.threads,
+        warmup=args.warmup,
+        progress=not args.no_progress,
+    )
+    s = results.summary
+    t = s.get("throughput") or {}
+    print(
+        f"\n{results.name} on {s['suite']}: {s['finished']}/{s['total']} episodes, "
+        f"SR {100 * results.sr:.2f}%, ATF {results.atf:.2f}"
+    )
+    if t.get("episodes"):
+        print(
+            f"this session: {t['episodes']} episodes, {t['steps']} steps in {t['seconds']:.1f} s "
+            f"({t['episodes_per_minute']:.1f} episodes/min, {t['steps_per_second']:,.0f} steps/s, "
+            f"batch {t['batch']})"
+        )
+    invalid = sum(e["invalid_controls"] for e in results.episodes)
+    if invalid:
+        print(
+            f"warning: {invalid} steps had invalid control (NaN, Inf or unreachable actions); "
+            "they count as untracked"
+        )
+    print()
+    print(results.markdown(per_town=False))
+    print(
+        f"\nwrote {results.run_dir}/: episodes.jsonl, summary.json and tables/ (overall, "
+        "per town, latency; .md, .csv, .tex)"
+    )
+    return EXIT_OK
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Sets several runs side by side in the paper's tables."""
+    from .results import EvaluationResults, summary_tables
+
+    runs = [EvaluationResults.load(d) for d in args.runs]
+    tables = summary_tables([(r.name, r.summary) for r in runs])
+    print("\n\n".join(t.markdown() for t in tables))
+    if args.out:
+        out = Path(args.out)
+        for table in tables:
+            table.write(out)
+        print(f"\nwrote {len(tables)} tables to {out}/ as .md, .csv and .tex")
+    return EXIT_OK
+
+
+def cmd_prompts(args: argparse.Namespace) -> int:
+    """Lists the 176 instructions with their split and group."""
+    from .prompts import all_prompts
+
+    prompts = [p for p in all_prompts() if args.split in (None, p.split)]
+    if args.json:
+        from dataclasses import asdict
+
+        print(json.dumps([asdict(p) for p in prompts], indent=1))
+        return EXIT_OK
+    print(f"{'split':9} {'group':8} {'target':10} {'distance':8} instruction")
+    for p in prompts:
+        print(f"{p.split:9} {p.group or '-':8} {p.target_type:10} {p.distance:8} {p.text}")
+    counts = {s: sum(p.split == s for p in prompts) for s in ("seen", "zero-shot")}
+    print(f"\n{len(prompts)} instructions: {counts['seen']} seen, {counts['zero-shot']} zero-shot")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``uavtrack`` command."""
     p = argparse.ArgumentParser(prog="uavtrack", description=__doc__)
@@ -169,6 +254,38 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--precipitation", type=float, help="override rain (0-40)")
     v.set_defaults(func=cmd_render)
 
+    e = sub.add_parser("evaluate", help="evaluate a policy (.onnx or expert / hover) on a suite")
+    e.add_argument("policy", help="an .onnx file (policy contract v1) or expert, hover, perturbed")
+    e.add_argument("--suite", default="seen", choices=SUITES)
+    e.add_argument("--towns", help="override the suite's towns: a comma list, seen or unseen")
+    e.add_argument("--targets", default=None, type=lambda s: _split(s, TARGET_TYPES, "targets"))
+    e.add_argument("--distances", default=None, type=lambda s: _split(s, DISTANCES, "distances"))
+    e.add_argument(
+        "--episodes-per-cell", type=int, help="episodes per cell (per prompt for zero-shot)"
+    )
+    e.add_argument("--quick", action="store_true", help="2 episodes per cell: about a minute")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--batch", type=int, default=1, help="N worlds per batched call (1 = latency)")
+    e.add_argument("--out", default="results", help="base directory of runs")
+    e.add_argument("--run", help="run name (default <policy>-<suite>[-quick])")
+    e.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    e.add_argument("--overwrite", action="store_true", help="replace a previous run")
+    e.add_argument("--device", default="cpu", choices=("cpu", "cuda", "tensorrt"))
+    e.add_argument("--threads", type=int, default=0, help="worker threads (0 = all cores)")
+    e.add_argument("--warmup", type=int, default=10, help="steps left out of the latency stats")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_evaluate)
+
+    rp = sub.add_parser("report", help="set several runs side by side in the paper's tables")
+    rp.add_argument("runs", nargs="+", help="run directories (results/<run>)")
+    rp.add_argument("--out", help="also write the tables here as .md, .csv and .tex")
+    rp.set_defaults(func=cmd_report)
+
+    pr = sub.add_parser("prompts", help="list the 176 instructions with split and group")
+    pr.add_argument("--split", choices=("seen", "zero-shot"))
+    pr.add_argument("--json", action="store_true", help="as JSON")
+    pr.set_defaults(func=cmd_prompts)
+
     t = sub.add_parser("towns", help="list the towns")
     t.set_defaults(func=cmd_towns)
     return p
@@ -181,9 +298,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except (UavTrackError, ValueError) as e:
         print(f"uavtrack: error: {e}", file=sys.stderr)
+        if isinstance(e, PolicyRuntimeError):
+            print("uavtrack: finished episodes are kept; rerun with --resume", file=sys.stderr)
         return EXIT_BAD_INPUT if isinstance(e, ValueError) else EXIT_FAILURE
     except KeyboardInterrupt:
-        print("uavtrack: interrupted; finished episodes are kept in --out", file=sys.stderr)
+        print(
+            "uavtrack: interrupted; finished episodes are kept (evaluate: --resume)",
+            file=sys.stderr,
+        )
         return 130
 
 

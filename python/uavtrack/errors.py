@@ -36,6 +36,35 @@ class SamplingError(UavTrackError, RuntimeError):
     """The sampler found no valid start for the requested episode."""
 
 
+class PolicyError(UavTrackError):
+    """Base class of the errors of loading or running a policy."""
+
+
+class PolicyLoadError(PolicyError, ValueError):
+    """A policy that cannot be loaded: a missing file, a file that is not ONNX."""
+
+
+class PolicyContractError(PolicyError, ValueError):
+    """An ONNX policy that departs from contract v1; ``problems`` lists every mismatch."""
+
+    def __init__(self, path: str, problems: list[str]) -> None:
+        self.path = path
+        self.problems = list(problems)
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(
+            f"{path} does not follow the uavtrack policy contract v1 "
+            f"({len(self.problems)} problem{'s' if len(self.problems) != 1 else ''}):\n{lines}"
+        )
+
+
+class PolicyRuntimeError(PolicyError, RuntimeError):
+    """A policy that raised, or returned outputs of the wrong shape, while running."""
+
+
+class RunExistsError(UavTrackError, ValueError):
+    """A results directory that already holds episodes of another or an unresumed run."""
+
+
 class InternalError(UavTrackError, RuntimeError):
     """A bug inside uavtrack's core, caught before it could crash Python."""
 
@@ -45,6 +74,11 @@ __all__ = [
     "InternalError",
     "InvalidActionError",
     "InvalidParameterError",
+    "PolicyContractError",
+    "PolicyError",
+    "PolicyLoadError",
+    "PolicyRuntimeError",
+    "RunExistsError",
     "SamplingError",
     "SpecError",
     "UavTrackError",

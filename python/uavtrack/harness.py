@@ -1,0 +1,411 @@
+"""``uavtrack.evaluate``: run a policy over a suite in closed loop and score it.
+
+The tight loop per step: assemble the observation (4-frame history, state, the episode's
+tokens, seeded noise), run the policy, hand the chunk to the world. ``session.run`` and the
+whole step are timed with ``time.perf_counter_ns``. Latency mode (batch 1) is the default; with
+``batch=N`` N worlds step together and the policy sees one batched call per step.
+
+Every finished episode is appended and flushed to ``episodes.jsonl`` at once, so a killed run
+loses nothing finished and ``resume=True`` runs only what is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _core
+from .errors import InvalidParameterError, PolicyRuntimeError, RunExistsError
+from .policy import BuiltinPolicy, OnnxPolicy, Policy, load_policy, pad_tokens
+from .results import (
+    EPISODES,
+    LATENCY,
+    RUN,
+    SUMMARY,
+    EvaluationResults,
+    RunWriter,
+    order_episodes,
+    read_jsonl,
+)
+from .suites import Episode, build_suite
+
+TICKS_PER_STEP = 5
+DEFAULT_WARMUP = 10
+_NOISE_KEY = 0x6E6F697365  # "noise": the episode's noise stream is apart from the world's
+
+
+def noise_rng(spec_seed: int) -> np.random.Generator:
+    """The generator of an episode's flow-matching noise, from its spec seed alone."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence([spec_seed, _NOISE_KEY])))
+
+
+class _Warmup:
+    """Counts down the first calls of a process, whose timings are not reported."""
+
+    def __init__(self, steps: int) -> None:
+        self.left = max(0, int(steps))
+
+    def take(self) -> bool:
+        if self.left:
+            self.left -= 1
+            return True
+        return False
+
+
+class _Episode:
+    """One running episode's bookkeeping: timings, tokens, noise, auxiliary-head error."""
+
+    def __init__(self, ep: Episode, policy: Policy, batch: int) -> None:
+        self.ep = ep
+        self.start = time.perf_counter()
+        self.inference: list[int] = []
+        self.step: list[int] = []
+        self.world: list[int] = []
+        self.warmup = 0
+        self.batch = batch
+        self.pose_error: list[float] = []
+        self.tokens = policy.tokenize(ep.instruction) if isinstance(policy, OnnxPolicy) else None
+        self.noise = noise_rng(int(ep.spec["seed"])) if policy.has_noise else None
+
+    def record(self, inference: int, step: int, world: int, warm: bool) -> None:
+        self.inference.append(inference)
+        self.step.append(step)
+        self.world.append(world)
+        if warm and len(self.step) == self.warmup + 1:
+            self.warmup += 1
+
+    def draw_noise(self) -> np.ndarray | None:
+        return None if self.noise is None else self.noise.standard_normal((25, 4), np.float32)
+
+    def finish(self, result: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+        ep = self.ep
+        record = {
+            "key": ep.key,
+            "suite": ep.suite,
+            "group": ep.group,
+            "base_prompt": ep.base_prompt,
+        }
+        record |= result
+        record["wall_s"] = round(time.perf_counter() - self.start, 6)
+        if self.pose_error:
+            record["target_pose_mae"] = float(np.mean(self.pose_error))
+        timing = {
+            "key": ep.key,
+            "batch": self.batch,
+            "warmup_steps": self.warmup,
+            "inference_ns": self.inference,
+            "step_ns": self.step,
+            "world_ns": self.world,
+        }
+        return record, timing
+
+
+def _run_single(policy: Policy, ep: Episode, warm: _Warmup) -> tuple[dict, dict]:
+    """Latency mode: one world, one policy call per step."""
+    try:
+        return _run_single_inner(policy, ep, warm)
+    except PolicyRuntimeError as e:
+        raise PolicyRuntimeError(f"{e} (episode {ep.key})") from e
+
+
+def _run_single_inner(policy: Policy, ep: Episode, warm: _Warmup) -> tuple[dict, dict]:
+    clock = time.perf_counter_ns
+    world = _core.World(ep.spec_json(), TICKS_PER_STEP, policy.needs_images)
+    run = _Episode(ep, policy, 1)
+    if isinstance(policy, BuiltinPolicy):
+        while not world.done:
+            t0 = clock()
+            actions = policy.act(world)
+            t1 = clock()
+            world.step(actions)
+            t2 = clock()
+            run.record(t1 - t0, t2 - t0, t2 - t1, warm.take())
+    else:
+        ids, mask = (a[None] for a in run.tokens)
+        obs = world.observation()
+        while not world.done:
+            t0 = clock()
+            images = world.images()[None]
+            noise = run.draw_noise()
+            actions, pose, inference = policy.run(
+                images, obs["state"][None], ids, mask, None if noise is None else noise[None]
+            )
+            if pose is not None:
+                run.pose_error.append(float(np.abs(pose[0] - obs["target_pose"]).mean()))
+            t1 = clock()
+            obs = world.step(actions[0])
+            t2 = clock()
+            run.record(inference, t2 - t0, t2 - t1, warm.take())
+    return run.finish(json.loads(world.result_json()))
+
+
+def _run_batched(
+    policy: Policy, episodes: Sequence[Episode], batch: int, warm: _Warmup, threads: int
+) -> Iterator[tuple[dict, dict]]:
+    """Throughput mode: `batch` worlds step together, one batched policy call per step."""
+    clock = time.perf_counter_ns
+    queue = iter(episodes)
+    first = [ep for _, ep in zip(range(batch), queue, strict=False)]
+    n = len(first)
+    vec = _core.VecWorld(
+        [e.spec_json() for e in first], threads, TICKS_PER_STEP, policy.needs_images
+    )
+    slots: list[_Episode | None] = [_Episode(e, policy, n) for e in first]
+    obs = vec.observation()
+    actions = np.zeros((n, 25, 4), dtype=np.float32)
+    while any(s is not None for s in slots):
+        done = obs["done"]
+        running = [i for i, s in enumerate(slots) if s is not None and not done[i]]
+        t0 = clock()
+        if running and isinstance(policy, BuiltinPolicy):
+            actions = policy.act_vec(vec)
+            inference = clock() - t0
+        elif running:
+            idx = np.asarray(running)
+            images = vec.images()[idx]
+            ids, mask = pad_tokens(
+                [slots[i].tokens[0] for i in running],
+                [slots[i].tokens[1] for i in running],
+                policy.pad_id,
+                policy.token_length,
+            )
+            noise = None
+            if policy.has_noise:
+                noise = np.stack([slots[i].draw_noise() for i in running])
+            try:
+                out, pose, inference = policy.run(images, obs["state"][idx], ids, mask, noise)
+            except PolicyRuntimeError as e:
+                keys = ", ".join(slots[i].ep.key for i in running)
+                raise PolicyRuntimeError(f"{e} (episodes {keys})") from e
+            actions[idx] = out
+            if pose is not None:
+                err = np.abs(pose - obs["target_pose"][idx]).mean(axis=1)
+                for j, i in enumerate(running):
+                    slots[i].pose_error.append(float(err[j]))
+        if running:
+            t1 = clock()
+            obs = vec.step(actions)
+            t2 = clock()
+            is_warm = warm.take()
+            for i in running:
+                slots[i].record(inference, t2 - t0, t2 - t1, is_warm)
+        done = obs["done"]
+        reset = False
+        for i, s in enumerate(slots):
+            if s is None or not done[i]:
+                continue
+            yield s.finish(json.loads(vec.results_json()[i]))
+            nxt = next(queue, None)
+            slots[i] = None if nxt is None else _Episode(nxt, policy, n)
+            if nxt is not None:
+                vec.reset(i, nxt.spec_json())
+                reset = True
+        if reset:
+            obs = vec.observation()
+
+
+def _policy_info(policy: Policy) -> dict[str, Any]:
+    info: dict[str, Any] = {"name": policy.name, "source": policy.source}
+    if isinstance(policy, OnnxPolicy):
+        info |= {
+            "providers": policy.providers,
+            "noise": policy.has_noise,
+            "target_pose": policy.has_target_pose,
+            "token_length": policy.token_length,
+        }
+    return info
+
+
+def _open_run(run_dir: Path, run: dict[str, Any], resume: bool) -> list[dict[str, Any]]:
+    """Checks the run directory; returns the episodes already finished there."""
+    if not (run_dir / RUN).exists():
+        if (run_dir / EPISODES).exists():
+            raise RunExistsError(f"{run_dir} holds {EPISODES} but no {RUN}; use another --run name")
+        return []
+    if not resume:
+        done = len(read_jsonl(run_dir / EPISODES))
+        raise RunExistsError(
+            f"{run_dir} already holds a run ({done} finished episodes); pass --resume to "
+            "continue it, --overwrite to replace it, or choose another --run name"
+        )
+    old = json.loads((run_dir / RUN).read_text())
+    for field in ("suite", "keys", "seed", "options"):
+        if old.get(field) != run.get(field):
+            raise RunExistsError(
+                f"cannot resume {run_dir}: its {field} differs from this evaluation's; "
+                "resume with the same suite, filters and seed, or choose another --run name"
+            )
+    if old["policy"]["source"] != run["policy"]["source"]:
+        raise RunExistsError(
+            f"cannot resume {run_dir}: it evaluated {old['policy']['source']}, not "
+            f"{run['policy']['source']}"
+        )
+    return order_episodes(old, read_jsonl(run_dir / EPISODES))
+
+
+def evaluate(
+    policy: str | Path | Policy,
+    suite: str = "seen",
+    *,
+    towns: Sequence[str] | None = None,
+    targets: Sequence[str] | None = None,
+    distances: Sequence[str] | None = None,
+    episodes_per_cell: int | None = None,
+    quick: bool = False,
+    seed: int = 0,
+    batch: int = 1,
+    out: str | Path = "results",
+    run: str | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    device: str | list[str] = "cpu",
+    threads: int = 0,
+    warmup: int = DEFAULT_WARMUP,
+    progress: bool = True,
+    **spec_options: Any,
+) -> EvaluationResults:
+    """Evaluates a policy on a suite; writes the run to ``out/run`` and returns its results.
+
+    Args:
+        policy: An ``.onnx`` path (contract v1), a built-in name (``"expert"``, ``"hover"``,
+            ``"perturbed"``) or a loaded policy.
+        suite: ``"seen"``, ``"unseen"`` or ``"zero-shot"``.
+        towns: Override the suite's towns.
+        targets: Keep only these target types.
+        distances: Keep only these distance categories.
+        episodes_per_cell: Episodes per (target, distance) cell (per prompt for zero-shot).
+        quick: The quick preset (2 per cell, 1 per zero-shot prompt; about a minute).
+        seed: Suite seed; the same seed gives the same episodes and scores.
+        batch: 1 = latency mode; N > 1 steps N worlds with one batched call per step.
+        out: Base directory of runs.
+        run: Run name; defaults to ``<policy>-<suite>`` (``-quick`` with the preset).
+        resume: Continue an interrupted run, running only the episodes it lacks.
+        overwrite: Delete a previous run of the same name first.
+        device: ``"cpu"``, ``"cuda"``, ``"tensorrt"`` or explicit onnxruntime providers.
+        threads: Threads of the world (batch mode) and of onnxruntime; 0 = all cores.
+        warmup: Leading steps of this process whose timings are left out of the latency stats.
+        progress: Show a progress bar with live SR and ATF.
+        **spec_options: Passed to the sampler (horizon, tolerance, d_min).
+
+    Returns:
+        The run's :class:`EvaluationResults` (also written to ``summary.json`` and ``tables/``).
+
+    Raises:
+        PolicyLoadError, PolicyContractError: the policy cannot be used (nothing is run).
+        PolicyRuntimeError: the policy raised; finished episodes stay on disk.
+        RunExistsError: the run directory holds another run or `resume` was not given.
+        InvalidParameterError: a bad suite, filter or count.
+    """
+    if not isinstance(batch, int) or batch < 1:
+        raise InvalidParameterError(f"invalid batch {batch!r}; expected an integer >= 1")
+    loaded = load_policy(policy, device=device, threads=threads)
+    episodes = build_suite(
+        suite,
+        towns=towns,
+        targets=targets,
+        distances=distances,
+        episodes_per_cell=episodes_per_cell,
+        quick=quick,
+        seed=seed,
+        **spec_options,
+    )
+    name = run or f"{loaded.name}-{suite}" + ("-quick" if quick else "")
+    run_dir = Path(out) / name
+    config = {
+        "policy": _policy_info(loaded),
+        "suite": suite,
+        "seed": seed,
+        "options": {
+            "towns": sorted({e.spec["town"] for e in episodes}),
+            "quick": quick,
+            "episodes_per_cell": episodes_per_cell,
+            "spec_options": spec_options,
+        },
+        "keys": [e.key for e in episodes],
+        "batch": batch,
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+    }
+    if overwrite:
+        _clear_run(run_dir)
+    finished = _open_run(run_dir, config, resume)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / RUN).write_text(json.dumps(config, indent=1))
+    done_keys = {e["key"] for e in finished}
+    todo = [e for e in episodes if e.key not in done_keys]
+    throughput: dict[str, Any] = {}
+    try:
+        throughput = _execute(loaded, todo, finished, run_dir, batch, threads, warmup, progress)
+    finally:
+        # Also after a failure or an interrupt: the finished episodes get their tables.
+        results = EvaluationResults.load(run_dir)
+        results.summary["throughput"] = throughput
+        (run_dir / SUMMARY).write_text(json.dumps(results.summary, indent=1))
+        for table in results.tables():
+            table.write(run_dir / "tables")
+    return results
+
+
+def _clear_run(run_dir: Path) -> None:
+    """Removes a previous run's files (only the ones a run writes)."""
+    import shutil
+
+    for name in (RUN, EPISODES, LATENCY, SUMMARY):
+        (run_dir / name).unlink(missing_ok=True)
+    shutil.rmtree(run_dir / "tables", ignore_errors=True)
+
+
+def _execute(
+    policy: Policy,
+    todo: Sequence[Episode],
+    finished: Sequence[dict[str, Any]],
+    run_dir: Path,
+    batch: int,
+    threads: int,
+    warmup: int,
+    progress: bool,
+) -> dict[str, Any]:
+    """Runs the missing episodes, appending each as it ends; returns this session's throughput."""
+    from tqdm import tqdm
+
+    total = len(todo) + len(finished)
+    successes = sum(bool(e["success"]) for e in finished)
+    tracked = sum(e["tracked_steps"] for e in finished)
+    count, steps = len(finished), 0
+    warm = _Warmup(warmup)
+    writer = RunWriter(run_dir)
+    start = time.perf_counter()
+    try:
+        with tqdm(
+            total=total, initial=count, unit="ep", desc=policy.name, disable=not progress
+        ) as bar:
+            if batch == 1:
+                stream = (_run_single(policy, ep, warm) for ep in todo)
+            else:
+                stream = _run_batched(policy, todo, batch, warm, threads) if todo else iter(())
+            for record, timing in stream:
+                writer.write(record, timing)
+                count += 1
+                steps += record["steps"]
+                successes += bool(record["success"])
+                tracked += record["tracked_steps"]
+                bar.set_postfix(SR=f"{successes / count:.2f}", ATF=f"{tracked / count:.0f}")
+                bar.update(1)
+    finally:
+        writer.close()
+    wall = time.perf_counter() - start
+    ran = count - len(finished)
+    return {
+        "episodes": ran,
+        "steps": steps,
+        "seconds": wall,
+        "episodes_per_minute": 60.0 * ran / wall if wall > 0 else 0.0,
+        "steps_per_second": steps / wall if wall > 0 else 0.0,
+        "batch": batch,
+    }

@@ -1,0 +1,222 @@
+"""Policies the harness can evaluate: ONNX models (contract v1) and the built-in baselines.
+
+:class:`OnnxPolicy` loads any ``.onnx`` file in onnxruntime and validates it against the
+contract at load, reporting every mismatch at once. :class:`BuiltinPolicy` wraps the world's
+privileged expert (the upper bound) and hovering (the lower bound); they need no model file.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .contract import META_NAME, META_TOKENIZER, check_session, load_tokenizer
+from .errors import InvalidParameterError, PolicyContractError, PolicyLoadError, PolicyRuntimeError
+from .scoring import BUILTIN_POLICIES
+
+CHUNK_SHAPE = (25, 4)
+# Execution providers per device name, best first; the CPU provider is always the fallback.
+DEVICES: dict[str, tuple[str, ...]] = {
+    "cpu": ("CPUExecutionProvider",),
+    "cuda": ("CUDAExecutionProvider", "CPUExecutionProvider"),
+    "tensorrt": ("TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider"),
+}
+
+
+class BuiltinPolicy:
+    """A built-in policy that reads the world directly (privileged): expert, perturbed, hover.
+
+    Args:
+        name: One of :data:`uavtrack.BUILTIN_POLICIES`.
+    """
+
+    privileged = True
+    needs_images = False
+    has_noise = False
+    has_target_pose = False
+
+    def __init__(self, name: str) -> None:
+        if name not in BUILTIN_POLICIES:
+            raise InvalidParameterError(
+                f"unknown built-in policy {name!r}; expected one of {', '.join(BUILTIN_POLICIES)}"
+            )
+        self.name = name
+        self.source = f"builtin:{name}"
+        self._zeros = np.zeros(CHUNK_SHAPE, dtype=np.float32)
+
+    def act(self, world: Any) -> np.ndarray:
+        """The chunk for one world (a ``uavtrack._core.World``)."""
+        return self._zeros if self.name == "hover" else world.expert_action(self.name)
+
+    def act_vec(self, vec: Any) -> np.ndarray:
+        """The chunks for every world of a ``uavtrack._core.VecWorld``, ``(N, 25, 4)``."""
+        if self.name == "hover":
+            return np.zeros((len(vec), *CHUNK_SHAPE), dtype=np.float32)
+        return vec.expert_actions(self.name)
+
+
+def _providers(device: str | list[str]) -> list[str]:
+    import onnxruntime as ort
+
+    wanted = list(DEVICES[device]) if isinstance(device, str) and device in DEVICES else device
+    if isinstance(wanted, str):
+        raise InvalidParameterError(
+            f"unknown device {device!r}; expected one of {', '.join(DEVICES)} "
+            "or a list of onnxruntime execution providers"
+        )
+    available = ort.get_available_providers()
+    missing = [p for p in wanted if p not in available]
+    if missing:
+        hint = (
+            " (install onnxruntime-gpu)"
+            if any("CUDA" in p or "Tensorrt" in p for p in missing)
+            else ""
+        )
+        raise PolicyLoadError(
+            f"execution provider {', '.join(missing)} is not available{hint}; "
+            f"this onnxruntime has {', '.join(available)}"
+        )
+    return list(wanted)
+
+
+class OnnxPolicy:
+    """An ONNX policy under contract v1, run in onnxruntime.
+
+    Args:
+        path: The ``.onnx`` file.
+        device: ``"cpu"`` (default), ``"cuda"``, ``"tensorrt"``, or an explicit list of
+            onnxruntime execution providers.
+        threads: Intra-op threads of onnxruntime; 0 lets onnxruntime choose.
+
+    Raises:
+        PolicyLoadError: the file is missing, is not ONNX, or the device is not available.
+        PolicyContractError: inputs, outputs, dtypes, shapes or metadata depart from the
+            contract; the message lists every mismatch.
+    """
+
+    privileged = False
+    needs_images = True
+
+    def __init__(self, path: str | Path, device: str | list[str] = "cpu", threads: int = 0):
+        import onnxruntime as ort
+
+        p = Path(path)
+        if not p.is_file():
+            raise PolicyLoadError(
+                f"policy {str(path)!r} is not a file; expected an .onnx model or one of "
+                f"{', '.join(BUILTIN_POLICIES)}"
+            )
+        options = ort.SessionOptions()
+        options.log_severity_level = 4  # errors reach the caller as exceptions, not logs
+        if threads:
+            options.intra_op_num_threads = int(threads)
+        try:
+            self.session = ort.InferenceSession(
+                str(p), sess_options=options, providers=_providers(device)
+            )
+        except PolicyLoadError:
+            raise
+        except Exception as e:  # onnxruntime raises its own exception types per failure
+            reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise PolicyLoadError(f"{p} is not a loadable ONNX model: {reason}") from e
+        problems = check_session(self.session)
+        if problems:
+            raise PolicyContractError(str(p), problems)
+        meta = self.session.get_modelmeta().custom_metadata_map
+        self.name = meta.get(META_NAME) or p.stem
+        self.source = str(p)
+        self.tokenizer = load_tokenizer(meta[META_TOKENIZER])
+        inputs = {a.name: a for a in self.session.get_inputs()}
+        outputs = {a.name for a in self.session.get_outputs()}
+        length = inputs["instruction_ids"].shape[1]
+        self.token_length: int | None = length if isinstance(length, int) and length > 0 else None
+        padding = self.tokenizer.padding
+        self.pad_id = int(padding["pad_id"]) if padding else 0
+        self.has_noise = "noise" in inputs
+        self.has_target_pose = "target_pose" in outputs
+        self._outputs = ["actions"] + (["target_pose"] if self.has_target_pose else [])
+        self.providers = self.session.get_providers()
+
+    def tokenize(self, text: str) -> tuple[np.ndarray, np.ndarray]:
+        """Token ids and mask of one instruction, int64 ``[L]`` (padded / cut to a fixed L)."""
+        enc = self.tokenizer.encode(text)
+        ids = np.asarray(enc.ids, dtype=np.int64)
+        mask = np.asarray(enc.attention_mask, dtype=np.int64)
+        if self.token_length is not None:
+            ids, mask = pad_tokens([ids], [mask], self.pad_id, self.token_length)
+            return ids[0], mask[0]
+        return ids, mask
+
+    def run(
+        self,
+        images: np.ndarray,
+        state: np.ndarray,
+        ids: np.ndarray,
+        mask: np.ndarray,
+        noise: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray | None, int]:
+        """One batched inference call.
+
+        Returns:
+            ``actions`` float32 ``[B, 25, 4]``, ``target_pose`` ``[B, 4]`` or None, and the
+            duration of ``session.run`` in nanoseconds.
+
+        Raises:
+            PolicyRuntimeError: the model raised, or returned outputs of the wrong shape.
+        """
+        feed = {"images": images, "state": state, "instruction_ids": ids, "instruction_mask": mask}
+        if self.has_noise:
+            feed["noise"] = noise
+        start = time.perf_counter_ns()
+        try:
+            out = self.session.run(self._outputs, feed)
+        except Exception as e:  # onnxruntime's own error types
+            raise PolicyRuntimeError(
+                f"policy {self.name!r} raised in session.run: {str(e).strip()}"
+            ) from e
+        elapsed = time.perf_counter_ns() - start
+        actions = out[0]
+        batch = images.shape[0]
+        if actions.shape != (batch, *CHUNK_SHAPE) or actions.dtype != np.float32:
+            raise PolicyRuntimeError(
+                f"policy {self.name!r} returned actions {actions.dtype} {list(actions.shape)}; "
+                f"expected float32 {[batch, *CHUNK_SHAPE]}"
+            )
+        pose = out[1] if self.has_target_pose else None
+        if pose is not None and pose.shape != (batch, 4):
+            raise PolicyRuntimeError(
+                f"policy {self.name!r} returned target_pose {list(pose.shape)}; "
+                f"expected {[batch, 4]}"
+            )
+        return actions, pose, elapsed
+
+
+def pad_tokens(
+    ids: list[np.ndarray], masks: list[np.ndarray], pad_id: int, length: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stacks token rows into ``[B, L]``: padded (mask 0) or cut to `length`, else the longest."""
+    n = length if length is not None else max((len(i) for i in ids), default=0)
+    out_ids = np.full((len(ids), n), pad_id, dtype=np.int64)
+    out_mask = np.zeros((len(ids), n), dtype=np.int64)
+    for row, (i, m) in enumerate(zip(ids, masks, strict=True)):
+        k = min(n, len(i))
+        out_ids[row, :k] = i[:k]
+        out_mask[row, :k] = m[:k]
+    return out_ids, out_mask
+
+
+Policy = BuiltinPolicy | OnnxPolicy
+
+
+def load_policy(
+    policy: str | Path | Policy, device: str | list[str] = "cpu", threads: int = 0
+) -> Policy:
+    """A policy from a built-in name, an ``.onnx`` path, or an already loaded policy."""
+    if isinstance(policy, BuiltinPolicy | OnnxPolicy):
+        return policy
+    if isinstance(policy, str) and policy in BUILTIN_POLICIES:
+        return BuiltinPolicy(policy)
+    return OnnxPolicy(policy, device=device, threads=threads)

@@ -1,0 +1,277 @@
+"""A run's results on disk and in memory: episodes, latency, summary and tables.
+
+A run directory holds
+
+* ``run.json``: what was evaluated (policy, suite, filters, seed, the episode keys);
+* ``episodes.jsonl``: one line per finished episode, appended and flushed as it ends;
+* ``latency.jsonl``: the per-step timings of each finished episode (written before its
+  episode line, so an episode line always has its timings);
+* ``summary.json`` and ``tables/`` (Markdown, CSV, LaTeX), rewritten at the end of a run.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidParameterError
+from .prompts import GROUPS
+from .scoring import summarize
+from .specs import TARGET_TYPES
+from .tables import (
+    Table,
+    latency_table,
+    overall_table,
+    prompt_sensitivity_table,
+    town_table,
+    zero_shot_group_table,
+)
+
+EPISODES, LATENCY, RUN, SUMMARY = "episodes.jsonl", "latency.jsonl", "run.json", "summary.json"
+_TIMERS = ("inference", "step", "world")
+
+
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """The complete lines of a JSON-lines file (a line cut short by a kill is dropped)."""
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def repair_tail(path: Path) -> None:
+    """Cuts a final line that a killed run left without its newline, so appends stay valid."""
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    data = path.read_bytes()
+    if not data.endswith(b"\n"):
+        path.write_bytes(data[: data.rfind(b"\n") + 1])
+
+
+class RunWriter:
+    """Appends finished episodes to a run directory, flushing each line as it is written."""
+
+    def __init__(self, run_dir: Path) -> None:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        for name in (EPISODES, LATENCY):
+            repair_tail(run_dir / name)
+        self._episodes = (run_dir / EPISODES).open("a")
+        self._latency = (run_dir / LATENCY).open("a")
+
+    def write(self, episode: dict[str, Any], timing: dict[str, Any]) -> None:
+        """Writes one episode: its timings first, then its line (the commit mark)."""
+        self._latency.write(json.dumps(timing) + "\n")
+        self._latency.flush()
+        self._episodes.write(json.dumps(episode) + "\n")
+        self._episodes.flush()
+
+    def close(self) -> None:
+        """Closes both files."""
+        self._latency.close()
+        self._episodes.close()
+
+
+def _stats(values: np.ndarray) -> dict[str, float]:
+    s = values.astype(np.float64) * 1e-9
+    return {
+        "count": int(s.size),
+        "mean_s": float(s.mean()),
+        "p50_s": float(np.percentile(s, 50)),
+        "p95_s": float(np.percentile(s, 95)),
+        "p99_s": float(np.percentile(s, 99)),
+        "max_s": float(s.max()),
+    }
+
+
+def latency_summary(timings: Iterable[dict[str, Any]]) -> dict[str, Any] | None:
+    """Mean, p50, p95, p99 and max per timer over all steps, warm-up steps excluded."""
+    parts: dict[str, list[np.ndarray]] = {t: [] for t in _TIMERS}
+    warmup, batch = 0, 1
+    for rec in timings:
+        skip = int(rec.get("warmup_steps", 0))
+        warmup += skip
+        batch = max(batch, int(rec.get("batch", 1)))
+        for t in _TIMERS:
+            parts[t].append(np.asarray(rec[f"{t}_ns"][skip:], dtype=np.int64))
+    if not parts["step"]:
+        return None
+    arrays = {t: np.concatenate(v) for t, v in parts.items()}
+    if arrays["step"].size == 0:
+        return None
+    out: dict[str, Any] = {t: _stats(a) for t, a in arrays.items()}
+    out["overhead"] = _stats(arrays["step"] - arrays["inference"])
+    out |= {"steps": int(arrays["step"].size), "warmup": warmup, "batch": batch}
+    return out
+
+
+def _group_stats(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    n = len(episodes)
+    return {
+        "episodes": n,
+        "successes": sum(bool(e["success"]) for e in episodes),
+        "sr": sum(bool(e["success"]) for e in episodes) / n if n else 0.0,
+        "atf": sum(e["tracked_steps"] for e in episodes) / n if n else 0.0,
+    }
+
+
+def prompt_sensitivity(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The paper's intra-map normalisation over the zero-shot substitution groups.
+
+    Per town and target type, the lowest of the three groups' ATF (and SR) is 1.0 and the
+    other groups are divided by it; the ratios are then averaged over the towns. A town
+    missing a group, or whose lowest value is 0, cannot be normalised and is skipped.
+    """
+    towns = sorted({e["town"] for e in episodes})
+    out: dict[str, Any] = {}
+    for t in TARGET_TYPES:
+        out[t] = {}
+        for metric in ("atf", "sr"):
+            ratios: dict[str, list[float]] = {g: [] for g in GROUPS}
+            used = []
+            for town in towns:
+                vals = {}
+                for g in GROUPS:
+                    sel = [
+                        e
+                        for e in episodes
+                        if e["town"] == town and e["target_type"] == t and e["group"] == g
+                    ]
+                    if sel:
+                        vals[g] = _group_stats(sel)[metric]
+                if len(vals) < len(GROUPS) or min(vals.values()) <= 0:
+                    continue
+                low = min(vals.values())
+                for g in GROUPS:
+                    ratios[g].append(vals[g] / low)
+                used.append(town)
+            out[t][metric] = {
+                "normalised": {g: float(np.mean(r)) if r else None for g, r in ratios.items()},
+                "towns": used,
+            }
+    return out
+
+
+def build_summary(
+    run: dict[str, Any], episodes: Sequence[dict[str, Any]], timings: Sequence[dict[str, Any]]
+) -> dict[str, Any]:
+    """The run's summary: SR / ATF overall, per cell, town and town x cell; latency; groups."""
+    summary: dict[str, Any] = {"policy": run["policy"], "suite": run["suite"], "run": run}
+    summary |= summarize(episodes) if episodes else {"overall": {}, "by_cell": {}, "by_town": {}}
+    towns = sorted({e["town"] for e in episodes})
+    summary["by_town_cell"] = {
+        town: summarize([e for e in episodes if e["town"] == town])["by_cell"] for town in towns
+    }
+    if run["suite"] == "zero-shot":
+        summary["by_group"] = {
+            f"{g}/{t}": _group_stats(sel)
+            for g in GROUPS
+            for t in TARGET_TYPES
+            if (sel := [e for e in episodes if e["group"] == g and e["target_type"] == t])
+        }
+        summary["prompt_sensitivity"] = prompt_sensitivity(episodes)
+    summary["latency"] = latency_summary(timings)
+    summary["finished"] = len(episodes)
+    summary["total"] = len(run["keys"])
+    summary["complete"] = len(episodes) == len(run["keys"])
+    return summary
+
+
+def summary_tables(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[Table]:
+    """Every table of one or several runs (models side by side, as in the paper)."""
+    suites = sorted({s["suite"] for _, s in runs})
+    label = {"seen": "seen maps", "unseen": "unseen maps", "zero-shot": "zero-shot prompts"}
+    tables = []
+    for suite in suites:
+        sel = [(m, s) for m, s in runs if s["suite"] == suite]
+        tables.append(
+            overall_table(sel, f"{suite}_overall", f"Quantitative results on {label[suite]}")
+        )
+    towns = sorted({t for _, s in runs for t in s.get("by_town_cell", {})})
+    tables += [town_table(runs, town) for town in towns]
+    if any(s.get("latency") for _, s in runs):
+        tables.append(latency_table(runs))
+    if any(s.get("by_group") for _, s in runs):
+        tables.append(zero_shot_group_table(runs))
+        tables.append(prompt_sensitivity_table(runs))
+    return tables
+
+
+@dataclass
+class EvaluationResults:
+    """The results of one evaluation run.
+
+    Attributes:
+        run_dir: Where the run lives on disk.
+        run: What was evaluated (``run.json``).
+        episodes: One dict per finished episode, in suite order.
+        summary: SR / ATF overall and per cell, town and group; latency; throughput.
+    """
+
+    run_dir: Path
+    run: dict[str, Any]
+    episodes: list[dict[str, Any]]
+    summary: dict[str, Any]
+
+    @property
+    def name(self) -> str:
+        """The policy's display name."""
+        return self.summary["policy"]["name"]
+
+    @property
+    def sr(self) -> float:
+        """Overall success rate (a fraction)."""
+        return float(self.summary["overall"].get("sr", 0.0))
+
+    @property
+    def atf(self) -> float:
+        """Overall average tracked frames."""
+        return float(self.summary["overall"].get("atf", 0.0))
+
+    def tables(self) -> list[Table]:
+        """This run's tables."""
+        return summary_tables([(self.name, self.summary)])
+
+    def markdown(self, per_town: bool = True) -> str:
+        """All tables as one Markdown report (without the per-town ones if not `per_town`)."""
+        tables = [t for t in self.tables() if per_town or not t.name.startswith("town_")]
+        return "\n\n".join(t.markdown() for t in tables)
+
+    @classmethod
+    def load(cls, run_dir: str | Path) -> EvaluationResults:
+        """Reads a run directory (its summary is rebuilt from the episode lines).
+
+        Raises:
+            InvalidParameterError: `run_dir` holds no run.
+        """
+        d = Path(run_dir)
+        if not (d / RUN).is_file():
+            raise InvalidParameterError(
+                f"{d} is not a run directory; expected {RUN} and {EPISODES} from uavtrack evaluate"
+            )
+        run = json.loads((d / RUN).read_text())
+        episodes = order_episodes(run, read_jsonl(d / EPISODES))
+        keys = {e["key"] for e in episodes}
+        timings = [t for t in read_jsonl(d / LATENCY) if t["key"] in keys]
+        summary = build_summary(run, episodes, timings)
+        saved = d / SUMMARY
+        if saved.is_file():
+            summary["throughput"] = json.loads(saved.read_text()).get("throughput")
+        return cls(d, run, episodes, summary)
+
+
+def order_episodes(run: dict[str, Any], episodes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Episodes in suite order, one per key (the first line of a key wins)."""
+    by_key: dict[str, dict[str, Any]] = {}
+    for e in episodes:
+        by_key.setdefault(e["key"], e)
+    return [by_key[k] for k in run["keys"] if k in by_key]
