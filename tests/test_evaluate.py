@@ -3,10 +3,12 @@ import json
 
 import numpy as np
 import pytest
+from PIL import Image
 
 import uavtrack
 from uavtrack import cli, testing
 from uavtrack.errors import (
+    InvalidParameterError,
     PolicyContractError,
     PolicyLoadError,
     PolicyRuntimeError,
@@ -66,6 +68,17 @@ def test_onnx_policy_run_writes_episodes_summary_and_tables(tmp_path, models):
     assert [r["target"] for r in rows] == ["vehicle", "pedestrian"]
     assert float(rows[0]["close_atf"]) == res.summary["by_cell"]["vehicle/close"]["atf"]
     assert "\\toprule" in (run / "tables" / "latency.tex").read_text()
+    for png in ("cells.png", "latency.png"):
+        assert Image.open(run / "plots" / png).size[0] == 900
+
+
+def test_videos_record_what_the_policy_saw(tmp_path, models):
+    res = uavtrack.evaluate(models["constant"], out=tmp_path, videos=1, progress=False, **SMALL)
+    gifs = sorted((res.run_dir / "videos").glob("*.gif"))
+    assert [g.name for g in gifs] == ["seen_00000.gif"]
+    assert Image.open(gifs[0]).n_frames == res.episodes[0]["steps"] + 1
+    with pytest.raises(InvalidParameterError, match="latency mode"):
+        uavtrack.evaluate("expert", out=tmp_path, videos=1, batch=2, progress=False, **SMALL)
 
 
 def test_runs_are_reproducible_and_batch_mode_gives_the_same_scores(tmp_path, models):
@@ -261,11 +274,16 @@ def test_zero_shot_run_has_group_and_sensitivity_tables(tmp_path):
 
 def test_cli_evaluate_report_and_bad_input(tmp_path, models, capsys):
     args = ["--targets", "vehicle", "--distances", "close", "--episodes-per-cell", "1"]
+    small_cli = {"targets": ["vehicle"], "distances": ["close"], "episodes_per_cell": 1}
     base = ["evaluate", "--out", str(tmp_path), "--no-progress", *args]
     assert cli.main([*base[:1], str(models["constant"]), *base[1:]]) == 0
     assert cli.main([*base[:1], "hover", *base[1:]]) == 0
     out = capsys.readouterr().out
     assert "constant on seen: 1/1 episodes" in out and "Inference efficiency" in out
+    api = uavtrack.evaluate(models["constant"], out=tmp_path / "api", progress=False, **small_cli)
+    from_cli = uavtrack.EvaluationResults.load(tmp_path / "constant-seen")
+    assert _strip(api.episodes) == _strip(from_cli.episodes)
+    assert api.summary["by_cell"] == from_cli.summary["by_cell"]
     code = cli.main(["report", str(tmp_path / "constant-seen"), str(tmp_path / "hover-seen")])
     out = capsys.readouterr().out
     assert code == 0 and "| constant | Veh. / Ped. |" in out and "| hover | Veh. / Ped. |" in out

@@ -151,6 +151,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         device=args.device,
         threads=args.threads,
         warmup=args.warmup,
+        videos=args.videos,
         progress=not args.no_progress,
     )
     s = results.summary
@@ -174,8 +175,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     print()
     print(results.markdown(per_town=False))
     print(
-        f"\nwrote {results.run_dir}/: episodes.jsonl, summary.json and tables/ (overall, "
-        "per town, latency; .md, .csv, .tex)"
+        f"\nwrote {results.run_dir}/: episodes.jsonl, summary.json, tables/ (overall, per "
+        "town, latency; .md, .csv, .tex), plots/ (cells.png, latency.png)"
+        + (", videos/" if args.videos else "")
     )
     return EXIT_OK
 
@@ -273,6 +275,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--device", default="cpu", choices=("cpu", "cuda", "tensorrt"))
     e.add_argument("--threads", type=int, default=0, help="worker threads (0 = all cores)")
     e.add_argument("--warmup", type=int, default=10, help="steps left out of the latency stats")
+    e.add_argument("--videos", type=int, default=0, help="record the first N episodes as GIFs")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_evaluate)
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from . import _core
 from .errors import InvalidParameterError, PolicyRuntimeError, RunExistsError
+from .plots import EpisodeVideo, cell_chart, latency_histogram
 from .policy import BuiltinPolicy, OnnxPolicy, Policy, load_policy, pad_tokens
 from .results import (
     EPISODES,
@@ -107,26 +108,39 @@ class _Episode:
         return record, timing
 
 
-def _run_single(policy: Policy, ep: Episode, warm: _Warmup) -> tuple[dict, dict]:
+def _run_single(
+    policy: Policy, ep: Episode, warm: _Warmup, video: EpisodeVideo | None = None
+) -> tuple[dict, dict]:
     """Latency mode: one world, one policy call per step."""
     try:
-        return _run_single_inner(policy, ep, warm)
+        return _run_single_inner(policy, ep, warm, video)
     except PolicyRuntimeError as e:
         raise PolicyRuntimeError(f"{e} (episode {ep.key})") from e
 
 
-def _run_single_inner(policy: Policy, ep: Episode, warm: _Warmup) -> tuple[dict, dict]:
+def _film(video: EpisodeVideo | None, world: Any, out: dict[str, Any]) -> None:
+    """Adds the camera's current frame to `video` (outside the timed part of the step)."""
+    if video is not None:
+        images = world.images()
+        video.add(images[-1] if images is not None else world.render(), int(out["step"]), out)
+
+
+def _run_single_inner(
+    policy: Policy, ep: Episode, warm: _Warmup, video: EpisodeVideo | None
+) -> tuple[dict, dict]:
     clock = time.perf_counter_ns
     world = _core.World(ep.spec_json(), TICKS_PER_STEP, policy.needs_images)
     run = _Episode(ep, policy, 1)
+    _film(video, world, world.observation())
     if isinstance(policy, BuiltinPolicy):
         while not world.done:
             t0 = clock()
             actions = policy.act(world)
             t1 = clock()
-            world.step(actions)
+            out = world.step(actions)
             t2 = clock()
             run.record(t1 - t0, t2 - t0, t2 - t1, warm.take())
+            _film(video, world, out)
     else:
         ids, mask = (a[None] for a in run.tokens)
         obs = world.observation()
@@ -143,6 +157,7 @@ def _run_single_inner(policy: Policy, ep: Episode, warm: _Warmup) -> tuple[dict,
             obs = world.step(actions[0])
             t2 = clock()
             run.record(inference, t2 - t0, t2 - t1, warm.take())
+            _film(video, world, obs)
     return run.finish(json.loads(world.result_json()))
 
 
@@ -211,6 +226,19 @@ def _run_batched(
             obs = vec.observation()
 
 
+def _run_filmed(
+    policy: Policy, ep: Episode, warm: _Warmup, run_dir: Path, film: bool
+) -> tuple[dict, dict]:
+    """:func:`_run_single`, recording a GIF of the episode into ``videos/`` if `film`."""
+    if not film:
+        return _run_single(policy, ep, warm)
+    video = EpisodeVideo(ep.instruction)
+    try:
+        return _run_single(policy, ep, warm, video)
+    finally:
+        video.save(run_dir / "videos" / (ep.key.replace("/", "_") + ".gif"))
+
+
 def _policy_info(policy: Policy) -> dict[str, Any]:
     info: dict[str, Any] = {"name": policy.name, "source": policy.source}
     if isinstance(policy, OnnxPolicy):
@@ -268,6 +296,7 @@ def evaluate(
     device: str | list[str] = "cpu",
     threads: int = 0,
     warmup: int = DEFAULT_WARMUP,
+    videos: int = 0,
     progress: bool = True,
     **spec_options: Any,
 ) -> EvaluationResults:
@@ -291,6 +320,7 @@ def evaluate(
         device: ``"cpu"``, ``"cuda"``, ``"tensorrt"`` or explicit onnxruntime providers.
         threads: Threads of the world (batch mode) and of onnxruntime; 0 = all cores.
         warmup: Leading steps of this process whose timings are left out of the latency stats.
+        videos: Record the first `videos` episodes run as GIFs in ``videos/`` (latency mode).
         progress: Show a progress bar with live SR and ATF.
         **spec_options: Passed to the sampler (horizon, tolerance, d_min).
 
@@ -305,6 +335,11 @@ def evaluate(
     """
     if not isinstance(batch, int) or batch < 1:
         raise InvalidParameterError(f"invalid batch {batch!r}; expected an integer >= 1")
+    if videos < 0 or (videos and batch > 1):
+        raise InvalidParameterError(
+            f"invalid videos {videos!r} with batch {batch}; expected a count >= 0, and "
+            "videos only in latency mode (batch 1)"
+        )
     loaded = load_policy(policy, device=device, threads=threads)
     episodes = build_suite(
         suite,
@@ -341,7 +376,9 @@ def evaluate(
     todo = [e for e in episodes if e.key not in done_keys]
     throughput: dict[str, Any] = {}
     try:
-        throughput = _execute(loaded, todo, finished, run_dir, batch, threads, warmup, progress)
+        throughput = _execute(
+            loaded, todo, finished, run_dir, batch, threads, warmup, videos, progress
+        )
     finally:
         # Also after a failure or an interrupt: the finished episodes get their tables.
         results = EvaluationResults.load(run_dir)
@@ -349,6 +386,9 @@ def evaluate(
         (run_dir / SUMMARY).write_text(json.dumps(results.summary, indent=1))
         for table in results.tables():
             table.write(run_dir / "tables")
+        title = f"{results.name} on {suite}: SR {100 * results.sr:.1f}%, ATF {results.atf:.1f}"
+        cell_chart(results.summary, run_dir / "plots" / "cells.png", title)
+        latency_histogram(results.timings, run_dir / "plots" / "latency.png")
     return results
 
 
@@ -369,6 +409,7 @@ def _execute(
     batch: int,
     threads: int,
     warmup: int,
+    videos: int,
     progress: bool,
 ) -> dict[str, Any]:
     """Runs the missing episodes, appending each as it ends; returns this session's throughput."""
@@ -386,7 +427,9 @@ def _execute(
             total=total, initial=count, unit="ep", desc=policy.name, disable=not progress
         ) as bar:
             if batch == 1:
-                stream = (_run_single(policy, ep, warm) for ep in todo)
+                stream = (
+                    _run_filmed(policy, ep, warm, run_dir, k < videos) for k, ep in enumerate(todo)
+                )
             else:
                 stream = _run_batched(policy, todo, batch, warm, threads) if todo else iter(())
             for record, timing in stream:

@@ -215,12 +215,14 @@ class EvaluationResults:
         run: What was evaluated (``run.json``).
         episodes: One dict per finished episode, in suite order.
         summary: SR / ATF overall and per cell, town and group; latency; throughput.
+        timings: Per-step timings of each finished episode (``latency.jsonl``).
     """
 
     run_dir: Path
     run: dict[str, Any]
     episodes: list[dict[str, Any]]
     summary: dict[str, Any]
+    timings: list[dict[str, Any]]
 
     @property
     def name(self) -> str:
@@ -266,7 +268,7 @@ class EvaluationResults:
         saved = d / SUMMARY
         if saved.is_file():
             summary["throughput"] = json.loads(saved.read_text()).get("throughput")
-        return cls(d, run, episodes, summary)
+        return cls(d, run, episodes, summary, timings)
 
 
 def order_episodes(run: dict[str, Any], episodes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:

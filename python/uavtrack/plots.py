@@ -1,0 +1,158 @@
+"""Pictures of a run, drawn with Pillow (no plotting library needed).
+
+* :func:`cell_chart`: SR and ATF per (target, distance) cell, one bar group per distance;
+* :func:`latency_histogram`: the distribution of step and ``session.run`` times;
+* :class:`EpisodeVideo`: an animated GIF of an episode as the policy saw it, with the step,
+  whether it was tracked and the distance written on each frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from .specs import DISTANCES, TARGET_TYPES
+
+_COLORS = {"vehicle": (52, 101, 164), "pedestrian": (230, 120, 30)}
+_INK, _GRID, _PAPER = (30, 30, 30), (215, 215, 215), (255, 255, 255)
+
+
+def _font(size: int) -> ImageFont.ImageFont:
+    return ImageFont.load_default(size=size)
+
+
+def _panel(
+    draw: ImageDraw.ImageDraw,
+    box: tuple[int, int, int, int],
+    title: str,
+    top: float,
+    values: dict[tuple[str, str], float],
+    fmt: str,
+) -> None:
+    """One bar panel: a group per distance, a bar per target type."""
+    x0, y0, x1, y1 = box
+    draw.text((x0 - 44, y0 - 48), title, fill=_INK, font=_font(16))
+    for k in range(5):
+        y = y1 - (y1 - y0) * k / 4
+        draw.line([(x0, y), (x1, y)], fill=_GRID)
+        draw.text((x0 - 44, y - 7), fmt.format(top * k / 4), fill=_INK, font=_font(12))
+    group = (x1 - x0) / len(DISTANCES)
+    width = group / (len(TARGET_TYPES) + 1)
+    for g, d in enumerate(DISTANCES):
+        gx = x0 + g * group + width / 2
+        for t, target in enumerate(TARGET_TYPES):
+            v = values.get((target, d))
+            if v is None:
+                continue
+            bx = gx + t * width
+            by = y1 - (y1 - y0) * min(v / top, 1.0)
+            draw.rectangle([bx, by, bx + width * 0.9, y1], fill=_COLORS[target])
+            draw.text((bx, by - 15), fmt.format(v), fill=_INK, font=_font(11))
+        draw.text((gx + width / 2, y1 + 6), d, fill=_INK, font=_font(13))
+
+
+def cell_chart(summary: dict[str, Any], path: str | Path, title: str = "") -> Path:
+    """Writes a PNG of SR (%) and ATF per (target, distance) cell of a summary."""
+    img = Image.new("RGB", (900, 440), _PAPER)
+    draw = ImageDraw.Draw(img)
+    cells = summary.get("by_cell", {})
+    sr = {tuple(k.split("/")): 100 * c["sr"] for k, c in cells.items()}
+    atf = {tuple(k.split("/")): c["atf"] for k, c in cells.items()}
+    horizon = float(
+        summary.get("run", {}).get("options", {}).get("spec_options", {}).get("horizon", 500)
+    )
+    draw.text((20, 12), title, fill=_INK, font=_font(18))
+    _panel(draw, (70, 110, 430, 380), "Success rate (%)", 100.0, sr, "{:.0f}")
+    _panel(draw, (520, 110, 880, 380), "Average tracked frames", horizon, atf, "{:.0f}")
+    for t, target in enumerate(TARGET_TYPES):
+        x = 300 + 160 * t
+        draw.rectangle([x, 412, x + 14, 426], fill=_COLORS[target])
+        draw.text((x + 20, 411), target, fill=_INK, font=_font(13))
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    img.save(out)
+    return out
+
+
+def latency_histogram(timings: Sequence[dict[str, Any]], path: str | Path, title: str = "") -> Path:
+    """Writes a PNG histogram of per-step times (whole step and inference), warm-up excluded."""
+
+    def gather(timer: str) -> np.ndarray:
+        parts = [np.asarray(t[f"{timer}_ns"][t.get("warmup_steps", 0) :]) for t in timings]
+        return np.concatenate(parts) * 1e-6 if parts else np.zeros(0)
+
+    step, inference = gather("step"), gather("inference")
+    img = Image.new("RGB", (900, 380), _PAPER)
+    draw = ImageDraw.Draw(img)
+    draw.text((20, 12), title or "Per-step latency (ms)", fill=_INK, font=_font(18))
+    if step.size:
+        hi = float(np.percentile(step, 99.5)) or 1.0
+        bins = np.linspace(0.0, hi, 61)
+        x0, y0, x1, y1 = 60, 60, 880, 320
+        counts = {
+            n: np.histogram(np.minimum(v, hi), bins)[0]
+            for n, v in (("step", step), ("inference", inference))
+        }
+        top = max(int(c.max()) for c in counts.values()) or 1
+        colors = {"step": (52, 101, 164), "inference": (230, 120, 30)}
+        w = (x1 - x0) / (len(bins) - 1)
+        for name, c in counts.items():
+            for i, n in enumerate(c):
+                h = (y1 - y0) * n / top
+                draw.rectangle([x0 + i * w, y1 - h, x0 + (i + 0.8) * w, y1], outline=colors[name])
+        for k in range(6):
+            x = x0 + (x1 - x0) * k / 5
+            draw.text((x - 10, y1 + 8), f"{hi * k / 5:.2f}", fill=_INK, font=_font(12))
+        for j, name in enumerate(counts):
+            draw.rectangle([600 + 130 * j, 20, 614 + 130 * j, 34], fill=colors[name])
+            draw.text((620 + 130 * j, 19), name, fill=_INK, font=_font(13))
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    img.save(out)
+    return out
+
+
+class EpisodeVideo:
+    """Collects an episode's camera frames and writes them as an animated GIF.
+
+    Args:
+        instruction: Written above the frames.
+        fps: Playback rate; the policy runs at 5 Hz, so 10 plays twice as fast.
+    """
+
+    def __init__(self, instruction: str, fps: float = 10.0) -> None:
+        self.instruction = instruction
+        self.fps = fps
+        self.frames: list[Image.Image] = []
+
+    def add(self, frame: np.ndarray, step: int, out: dict[str, Any]) -> None:
+        """Adds one 224x224 frame with the step's score written under it."""
+        img = Image.new("RGB", (frame.shape[1], frame.shape[0] + 40), (0, 0, 0))
+        img.paste(Image.fromarray(frame), (0, 20))
+        draw = ImageDraw.Draw(img)
+        draw.text((4, 3), self.instruction, fill=(255, 255, 255), font=_font(10))
+        tracked = bool(out.get("tracked"))
+        word = "tracked" if tracked else "lost"
+        status = f"step {step}  {word}  {float(out.get('distance', 0)):.1f} m"
+        draw.text(
+            (4, frame.shape[0] + 23),
+            status,
+            fill=(120, 230, 120) if tracked else (240, 90, 90),
+            font=_font(12),
+        )
+        self.frames.append(img.quantize(colors=128, method=Image.Quantize.MEDIANCUT))
+
+    def save(self, path: str | Path) -> Path:
+        """Writes the GIF (nothing if no frame was added)."""
+        out = Path(path)
+        if not self.frames:
+            return out
+        out.parent.mkdir(parents=True, exist_ok=True)
+        self.frames[0].save(
+            out, save_all=True, append_images=self.frames[1:], duration=int(1000 / self.fps), loop=0
+        )
+        return out
