@@ -82,6 +82,24 @@ def _check_arg(kind: str, arg: Any, want_type: str, want_dims: tuple[Any, ...]) 
     return problems
 
 
+def _check_args(
+    kind: str,
+    args: dict[str, Any],
+    contract: dict[str, tuple[str, tuple[Any, ...]]],
+    optional: frozenset[str],
+) -> list[str]:
+    """Mismatches of a graph's inputs (or outputs) against the contract's entries."""
+    problems: list[str] = []
+    for name, (want_type, want_dims) in contract.items():
+        if name in args:
+            problems += _check_arg(kind, args[name], want_type, want_dims)
+        elif name not in optional:
+            problems.append(
+                f"missing {kind} {name!r} ({_TYPE_NAMES[want_type]} {_shape_text(want_dims)})"
+            )
+    return problems
+
+
 def check_session(session: Any) -> list[str]:
     """Every way an onnxruntime session departs from contract v1 (empty when it complies).
 
@@ -92,25 +110,12 @@ def check_session(session: Any) -> list[str]:
         One human-readable line per mismatch: missing, unexpected or mistyped inputs and
         outputs, wrong shapes, a fixed batch dimension, missing or unusable metadata.
     """
-    problems: list[str] = []
     inputs = {a.name: a for a in session.get_inputs()}
-    outputs = {a.name: a for a in session.get_outputs()}
-    for name, (want_type, want_dims) in INPUTS.items():
-        if name in inputs:
-            problems += _check_arg("input", inputs[name], want_type, want_dims)
-        elif name not in OPTIONAL_INPUTS:
-            problems.append(
-                f"missing input {name!r} ({_TYPE_NAMES[want_type]} {_shape_text(want_dims)})"
-            )
+    problems = _check_args("input", inputs, INPUTS, OPTIONAL_INPUTS)
     for name in sorted(set(inputs) - set(INPUTS)):
         problems.append(f"unexpected input {name!r}; the harness feeds only {', '.join(INPUTS)}")
-    for name, (want_type, want_dims) in OUTPUTS.items():
-        if name in outputs:
-            problems += _check_arg("output", outputs[name], want_type, want_dims)
-        elif name not in OPTIONAL_OUTPUTS:
-            problems.append(
-                f"missing output {name!r} ({_TYPE_NAMES[want_type]} {_shape_text(want_dims)})"
-            )
+    outputs = {a.name: a for a in session.get_outputs()}
+    problems += _check_args("output", outputs, OUTPUTS, OPTIONAL_OUTPUTS)
     meta = session.get_modelmeta().custom_metadata_map
     version = meta.get(META_CONTRACT)
     if version is None:
