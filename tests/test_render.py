@@ -64,6 +64,9 @@ def test_vec_env_renders_all_worlds():
     single.reset(options={"spec": specs[1]})
     obs, *_ = single.step(single.expert_action())
     np.testing.assert_array_equal(images[1], obs["images"])
+    np.testing.assert_array_equal(vec.images([2, 1]), images[[2, 1]])
+    with pytest.raises(uavtrack.errors.InvalidParameterError, match="indices"):
+        vec.images([3])
     assert uavtrack.VecEnv(specs[:1]).images() is None
 
 

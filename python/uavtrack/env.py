@@ -223,9 +223,13 @@ class VecEnv:
         self.single_action_space = action_space()
         self.single_observation_space = observation_space(images)
 
-    def images(self) -> np.ndarray | None:
-        """Every world's frame history, uint8 ``(N, 4, 224, 224, 3)`` (None without images)."""
-        return self._world.images()
+    def images(self, indices: Sequence[int] | None = None) -> np.ndarray | None:
+        """The frame histories of the worlds at `indices` (default all).
+
+        Returns:
+            uint8 ``(K, 4, 224, 224, 3)``, or None without images.
+        """
+        return self._world.images(None if indices is None else list(indices))
 
     def observation(self) -> dict[str, Any]:
         """The latest outputs of all worlds, stacked."""

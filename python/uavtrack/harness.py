@@ -184,7 +184,7 @@ def _run_batched(
             inference = clock() - t0
         elif running:
             idx = np.asarray(running)
-            images = vec.images()[idx]
+            images = vec.images(running)
             ids, mask = pad_tokens(
                 [slots[i].tokens[0] for i in running],
                 [slots[i].tokens[1] for i in running],

@@ -1,6 +1,7 @@
 //! `uavtrack._core.VecWorld`: N worlds stepped together on a rayon pool, GIL released.
 
 use crate::convert::{chunks_from, pose4};
+use crate::errors::IntoPyResult;
 use crate::gil::enter_core;
 use crate::world::{config, parse_mode};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArray5, PyArrayMethods};
@@ -136,17 +137,39 @@ impl PyVecWorld {
     }
 
     /// All worlds' frame histories, uint8 [N, 4, 224, 224, 3], or None without images.
-    fn images<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray5<u8>>>> {
+    /// The frame histories of the worlds at `indices` (all worlds by default), uint8
+    /// [K, 4, 224, 224, 3]; None without images.
+    #[pyo3(signature = (indices = None))]
+    fn images<'py>(
+        &self,
+        py: Python<'py>,
+        indices: Option<Vec<usize>>,
+    ) -> PyResult<Option<Bound<'py, PyArray5<u8>>>> {
         let n = self.inner.len();
-        let mut flat = Vec::new();
-        for w in &self.inner.worlds {
-            match w.images() {
+        let picked: Vec<usize> = indices.unwrap_or_else(|| (0..n).collect());
+        if let Some(&bad) = picked.iter().find(|&&i| i >= n) {
+            return Err(uavtrack_core::CoreError::InvalidParameter {
+                name: "indices".into(),
+                got: bad.to_string(),
+                expected: format!("world indices in [0, {n})"),
+            })
+            .py_err(py);
+        }
+        let s = self.inner.worlds[0].config.camera.policy_size as usize;
+        let mut flat = Vec::with_capacity(picked.len() * 4 * s * s * 3);
+        for &i in &picked {
+            match self.inner.worlds[i].images() {
                 Some(f) => flat.extend_from_slice(f),
                 None => return Ok(None),
             }
         }
-        let s = self.inner.worlds[0].config.camera.policy_size as usize;
-        Ok(Some(PyArray1::from_vec(py, flat).reshape([n, 4, s, s, 3])?))
+        Ok(Some(PyArray1::from_vec(py, flat).reshape([
+            picked.len(),
+            4,
+            s,
+            s,
+            3,
+        ])?))
     }
 
     fn results_json(&self) -> Vec<String> {
