@@ -304,3 +304,17 @@ def test_acceptance_expert_quick_suites(tmp_path):
         assert res.summary["complete"] and res.sr >= 0.9, (suite, res.sr)
     hover = uavtrack.evaluate("hover", quick=True, out=tmp_path, progress=False)
     assert hover.sr == 0.0
+
+
+def test_report_sets_the_papers_numbers_beside_a_run(tmp_path, capsys):
+    uavtrack.evaluate("hover", out=tmp_path, progress=False, **SMALL)
+    assert (
+        cli.main(["report", str(tmp_path / "hover-seen"), "--paper", "--out", str(tmp_path / "r")])
+        == 0
+    )
+    out = capsys.readouterr().out
+    row = "| UAV-Track VLA (paper) | Veh. / Ped. | 98.47 / 203.93 | 12.73 / 31.82 |"
+    assert row in out and "| hover | Veh. / Ped. |" in out
+    assert "| UAV-Track VLA (paper, latency) | inference | 57.100 |" in out
+    assert "Unseen" not in out  # only the suites of the runs given
+    assert (tmp_path / "r" / "seen_overall.tex").is_file()

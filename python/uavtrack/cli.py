@@ -186,8 +186,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     """Sets several runs side by side in the paper's tables."""
     from .results import EvaluationResults, summary_tables
 
-    runs = [EvaluationResults.load(d) for d in args.runs]
-    tables = summary_tables([(r.name, r.summary) for r in runs])
+    runs = [(r.name, r.summary) for r in map(EvaluationResults.load, args.runs)]
+    if args.paper:
+        from .paper import paper_runs
+
+        runs = paper_runs({s["suite"] for _, s in runs}) + runs
+    tables = summary_tables(runs)
     print("\n\n".join(t.markdown() for t in tables))
     if args.out:
         out = Path(args.out)
@@ -282,6 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="set several runs side by side in the paper's tables")
     rp.add_argument("runs", nargs="+", help="run directories (results/<run>)")
     rp.add_argument("--out", help="also write the tables here as .md, .csv and .tex")
+    rp.add_argument(
+        "--paper", action="store_true", help="add the paper's reported numbers (CARLA) as rows"
+    )
     rp.set_defaults(func=cmd_report)
 
     pr = sub.add_parser("prompts", help="list the 176 instructions with split and group")

@@ -186,23 +186,29 @@ def build_summary(
     return summary
 
 
+def _distinct(runs: Sequence[tuple[str, dict[str, Any]]], key: str) -> list[tuple[str, dict]]:
+    """The runs that have `key`, a model shown twice (seen and zero-shot) labelled by suite."""
+    sel = [(m, s) for m, s in runs if s.get(key)]
+    names = [m for m, _ in sel]
+    return [(f"{m} [{s['suite']}]" if names.count(m) > 1 else m, s) for m, s in sel]
+
+
 def summary_tables(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[Table]:
     """Every table of one or several runs (models side by side, as in the paper)."""
-    suites = sorted({s["suite"] for _, s in runs})
     label = {"seen": "seen maps", "unseen": "unseen maps", "zero-shot": "zero-shot prompts"}
     tables = []
-    for suite in suites:
-        sel = [(m, s) for m, s in runs if s["suite"] == suite]
-        tables.append(
-            overall_table(sel, f"{suite}_overall", f"Quantitative results on {label[suite]}")
-        )
+    for suite in label:
+        sel = [(m, s) for m, s in runs if s["suite"] == suite and s.get("by_cell")]
+        if sel:
+            title = f"Quantitative results on {label[suite]}"
+            tables.append(overall_table(sel, f"{suite}_overall", title))
     towns = sorted({t for _, s in runs for t in s.get("by_town_cell", {})})
-    tables += [town_table(runs, town) for town in towns]
+    tables += [town_table(_distinct(runs, "by_town_cell"), town) for town in towns]
     if any(s.get("latency") for _, s in runs):
-        tables.append(latency_table(runs))
+        tables.append(latency_table(_distinct(runs, "latency")))
     if any(s.get("by_group") for _, s in runs):
-        tables.append(zero_shot_group_table(runs))
-        tables.append(prompt_sensitivity_table(runs))
+        tables.append(zero_shot_group_table(_distinct(runs, "by_group")))
+        tables.append(prompt_sensitivity_table(_distinct(runs, "prompt_sensitivity")))
     return tables
 
 

@@ -179,7 +179,9 @@ def town_table(
     header = ["Model"] + [f"{_LABEL[t]} {h}" for t in targets for h in cell_header(distances)]
     rows, csv_rows = [], []
     for model, summary in runs:
-        cells = summary.get("by_town_cell", {}).get(town, {})
+        cells = summary.get("by_town_cell", {}).get(town)
+        if not cells:
+            continue
         row, csv_row = [model], [model]
         for t in targets:
             for d in distances:
@@ -213,10 +215,12 @@ def latency_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
             if not s:
                 continue
             ratio = f"{s['mean_s'] / PAPER_LATENCY_S:.3g}" if timer == "inference" else ""
-            ms = [1e3 * s[k] for k in ("mean_s", "p50_s", "p95_s", "p99_s", "max_s")]
-            rows.append([model, timer, *(_num(v, 3) for v in ms), str(s["count"]), ratio])
-            csv_rows.append([model, timer, *ms, s["count"], ratio])
-        if lat:
+            keys = ("mean_s", "p50_s", "p95_s", "p99_s", "max_s")
+            ms = [1e3 * s[k] if k in s else None for k in keys]
+            count = str(s["count"]) if "count" in s else "-"
+            rows.append([model, timer, *(_num(v, 3) for v in ms), count, ratio])
+            csv_rows.append([model, timer, *("" if v is None else v for v in ms), count, ratio])
+        if "batch" in lat:
             notes.append(
                 f"{model}: batch {lat['batch']}, {lat['warmup']} warm-up steps excluded"
                 + (" (fewer than the paper's 1,200 steps)" if lat["steps"] < 1200 else "")
@@ -263,12 +267,14 @@ def prompt_sensitivity_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Tabl
                 for metric in ("atf", "sr"):
                     row.append(_num(sens[t][metric]["normalised"].get(group)))
             rows.append(row)
-        used = {t: {m: sens[t][m]["towns"] for m in ("atf", "sr")} for t in TARGET_TYPES}
-        notes.append(f"{model}: towns used {used}")
+        used = ", ".join(
+            "/".join(str(len(sens[t][m]["towns"])) for m in ("atf", "sr")) for t in TARGET_TYPES
+        )
+        notes.append(f"{model}: {used}")
     note = (
         "Per town, the lowest of the three groups = 1.0 and the others are scaled to it, then "
         "averaged over towns; a town whose lowest value is 0 cannot be normalised and is left "
-        "out of that column. " + "; ".join(notes)
+        "out of that column. Towns normalised (Veh. ATF/SR, Ped. ATF/SR): " + "; ".join(notes)
     )
     return Table(
         "prompt_sensitivity",
