@@ -318,3 +318,24 @@ def test_report_sets_the_papers_numbers_beside_a_run(tmp_path, capsys):
     assert "| UAV-Track VLA (paper, latency) | inference | 57.100 |" in out
     assert "Unseen" not in out  # only the suites of the runs given
     assert (tmp_path / "r" / "seen_overall.tex").is_file()
+
+
+def test_add_metadata_makes_an_export_compliant_and_self_contained(tmp_path):
+    import onnx
+
+    from uavtrack.contract import add_metadata, word_level_tokenizer
+
+    bare = testing.broken_policy(tmp_path / "bare.onnx", "no-metadata")
+    exported = tmp_path / "exported.onnx"  # as torch.onnx.export leaves it: weights in a side file
+    model = onnx.load(bare)
+    for i, t in enumerate(model.graph.initializer):  # raw bytes, which external data needs
+        model.graph.initializer[i].CopyFrom(
+            onnx.numpy_helper.from_array(onnx.numpy_helper.to_array(t), t.name)
+        )
+    onnx.save(model, exported, save_as_external_data=True, size_threshold=0,
+              location="exported.onnx.data")  # fmt: skip
+    assert (tmp_path / "exported.onnx.data").is_file()
+    add_metadata(exported, word_level_tokenizer(), name="exported")
+    (tmp_path / "exported.onnx.data").unlink()
+    p = OnnxPolicy(exported)
+    assert p.name == "exported" and p.tokenize("Track the man at a suitable distance.")[0].size == 8

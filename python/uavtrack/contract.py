@@ -170,6 +170,11 @@ def add_metadata(
 ) -> Path:
     """Writes the contract metadata into an exported model (needs the ``onnx`` package).
 
+    The model is written as one self-contained file, as the contract asks: weights that an
+    exporter put in a side file (``torch.onnx.export`` writes ``<name>.onnx.data``) are read and
+    stored inline, so the side file is no longer needed. Models over 2 GB cannot be inlined
+    (a protobuf limit) and raise ``ValueError`` from ``onnx``.
+
     Args:
         path: The exported ``.onnx`` file.
         tokenizer_json: The tokenizer as JSON text (``Tokenizer.to_str()``).
