@@ -221,6 +221,9 @@ def test_resume_never_loses_or_reruns_a_finished_episode(tmp_path, models):
             progress=False,
             **small,
         )
+    other = testing.velocity_policy(tmp_path / "other.onnx", noise=True)
+    with pytest.raises(RunExistsError, match="it evaluated"):
+        uavtrack.evaluate(other, out=tmp_path, run="r", resume=True, progress=False, **small)
     done = uavtrack.evaluate(
         models["velocity"], out=tmp_path, run="r", resume=True, progress=False, **small
     )
@@ -228,6 +231,15 @@ def test_resume_never_loses_or_reruns_a_finished_episode(tmp_path, models):
     assert len(lines) == 3 and lines[0] == kept[0]
     assert done.summary["throughput"]["episodes"] == 2
     assert _strip(done.episodes) == _strip(fresh.episodes)
+
+
+def test_resume_refuses_a_changed_model_at_the_same_path(tmp_path, models):
+    path = tmp_path / "model.onnx"
+    path.write_bytes(models["velocity"].read_bytes())
+    uavtrack.evaluate(path, out=tmp_path, run="s", progress=False, **SMALL)
+    path.write_bytes(models["constant"].read_bytes())
+    with pytest.raises(RunExistsError, match="a different model file"):
+        uavtrack.evaluate(path, out=tmp_path, run="s", resume=True, progress=False, **SMALL)
 
 
 def test_prompt_sensitivity_normalises_within_each_town():

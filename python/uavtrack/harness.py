@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -243,6 +244,7 @@ def _policy_info(policy: Policy) -> dict[str, Any]:
     info: dict[str, Any] = {"name": policy.name, "source": policy.source}
     if isinstance(policy, OnnxPolicy):
         info |= {
+            "sha256": policy.sha256,
             "providers": policy.providers,
             "noise": policy.has_noise,
             "target_pose": policy.has_target_pose,
@@ -270,10 +272,11 @@ def _open_run(run_dir: Path, run: dict[str, Any], resume: bool) -> list[dict[str
                 f"cannot resume {run_dir}: its {field} differs from this evaluation's; "
                 "resume with the same suite, filters and seed, or choose another --run name"
             )
-    if old["policy"]["source"] != run["policy"]["source"]:
+    before, now = old["policy"], run["policy"]
+    if (before["source"], before.get("sha256")) != (now["source"], now.get("sha256")):
+        what = "a different model file" if before["source"] == now["source"] else before["source"]
         raise RunExistsError(
-            f"cannot resume {run_dir}: it evaluated {old['policy']['source']}, not "
-            f"{run['policy']['source']}"
+            f"cannot resume {run_dir}: it evaluated {what}, not {now['source']} as it is now"
         )
     return order_episodes(old, read_jsonl(run_dir / EPISODES))
 
@@ -351,7 +354,8 @@ def evaluate(
         seed=seed,
         **spec_options,
     )
-    name = run or f"{loaded.name}-{suite}" + ("-quick" if quick else "")
+    default = re.sub(r"[^A-Za-z0-9._-]+", "_", loaded.name) + f"-{suite}" + ("-quick" * quick)
+    name = run or default
     run_dir = Path(out) / name
     config = {
         "policy": _policy_info(loaded),

@@ -7,6 +7,7 @@ privileged expert (the upper bound) and hovering (the lower bound); they need no
 
 from __future__ import annotations
 
+import hashlib
 import time
 from pathlib import Path
 from typing import Any
@@ -128,6 +129,7 @@ class OnnxPolicy:
         meta = self.session.get_modelmeta().custom_metadata_map
         self.name = meta.get(META_NAME) or p.stem
         self.source = str(p)
+        self.sha256 = _sha256(p)
         self.tokenizer = load_tokenizer(meta[META_TOKENIZER])
         inputs = {a.name: a for a in self.session.get_inputs()}
         outputs = {a.name for a in self.session.get_outputs()}
@@ -192,6 +194,15 @@ class OnnxPolicy:
                 f"expected {[batch, 4]}"
             )
         return actions, pose, elapsed
+
+
+def _sha256(path: Path) -> str:
+    """The file's SHA-256, so that a resumed run can tell that the model is the same."""
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def pad_tokens(
