@@ -18,10 +18,11 @@ import sys
 from datetime import date
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sections import write_section  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
 CRITERION = ROOT / "target" / "criterion"
-BENCHMARKS = ROOT / "BENCHMARKS.md"
-START, END = "<!-- core:start -->", "<!-- core:end -->"
 
 # (row label, benchmark id, peer id, unit label)
 ROWS = [
@@ -80,7 +81,6 @@ def table() -> str:
     """The Markdown section for BENCHMARKS.md."""
     cpu = platform.processor() or platform.machine()
     lines = [
-        START,
         "## Core engine (criterion, `cargo bench -p uavtrack_core --bench core`)",
         "",
         f"Measured {date.today().isoformat()} on {os.cpu_count()} cores ({cpu}). A step is one "
@@ -104,21 +104,8 @@ def table() -> str:
         "",
         f"Goal of >= 20,000 expert steps/s on 2 threads without rendering: "
         f"{'met' if goal >= 20_000 else 'NOT met'} ({goal:,.0f} steps/s).",
-        END,
     ]
     return "\n".join(lines)
-
-
-def write(section: str) -> None:
-    """Replaces the core section of BENCHMARKS.md (or appends it)."""
-    text = BENCHMARKS.read_text() if BENCHMARKS.exists() else "# Benchmarks\n"
-    if START in text and END in text:
-        head, rest = text.split(START, 1)
-        tail = rest.split(END, 1)[1]
-        text = head + section + tail
-    else:
-        text = text.rstrip() + "\n\n" + section + "\n"
-    BENCHMARKS.write_text(text)
 
 
 def main() -> int:
@@ -130,7 +117,7 @@ def main() -> int:
         cmd = ["cargo", "bench", "-p", "uavtrack_core", "--bench", "core"]
         subprocess.run(cmd, cwd=ROOT, check=True)
     section = table()
-    write(section)
+    write_section("core", section)
     print(section)
     return 0
 
