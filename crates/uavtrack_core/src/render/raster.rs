@@ -81,9 +81,13 @@ impl View {
             if pc.iter().all(|p| p.z < self.near) || pc.iter().all(|p| p.z > self.far) {
                 continue;
             }
-            let Some(color) = shade(t) else { continue };
+            // Shade only what survives the screen tests (most culled triangles fail those).
             if pc.iter().all(|p| p.z >= self.near) {
-                self.emit(pc, color, t.id, out);
+                if let Some(st) = self.setup(pc) {
+                    if let Some(color) = shade(t) {
+                        out.push(st.finish(color, t.id));
+                    }
+                }
                 continue;
             }
             // Clip the triangle against the near plane (one plane: at most a quad remains).
@@ -101,13 +105,23 @@ impl View {
                     n += 1;
                 }
             }
+            let mut color = None;
             for k in 1..n.saturating_sub(1) {
-                self.emit([poly[0], poly[k], poly[k + 1]], color, t.id, out);
+                let Some(st) = self.setup([poly[0], poly[k], poly[k + 1]]) else {
+                    continue;
+                };
+                if color.is_none() {
+                    color = Some(shade(t));
+                }
+                let Some(Some(c)) = color else { break };
+                out.push(st.finish(c, t.id));
             }
         }
     }
 
-    fn emit(&self, pc: [Vec3; 3], color: [u8; 3], id: u32, out: &mut Vec<ScreenTri>) {
+    /// Projects a camera-frame triangle in front of the near plane; `None` when it covers no
+    /// pixel centre of the target.
+    fn setup(&self, pc: [Vec3; 3]) -> Option<Projected> {
         let a = self.project(pc[0]);
         let b = self.project(pc[1]);
         let c = self.project(pc[2]);
@@ -117,30 +131,51 @@ impl View {
         let ymin = a.1.min(b.1).min(c.1);
         let ymax = a.1.max(b.1).max(c.1);
         if xmax < 0.0 || ymax < 0.0 || xmin >= w || ymin >= h {
-            return;
+            return None;
         }
         // Rows and columns whose pixel centres (k + 0.5) the bounding box spans; a triangle
         // between centres covers no pixel at all.
         let (ry0, ry1) = (ceil_pos(ymin - 0.5), (ymax - 0.5).min(h - 1.0));
         let (cx0, cx1) = (ceil_pos(xmin - 0.5), (xmax - 0.5).min(w - 1.0));
         if ry1 < 0.0 || cx1 < 0.0 || ry0 as f32 > ry1 || cx0 as f32 > cx1 {
-            return;
+            return None;
         }
         let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
         if area.abs() < 1e-9 {
-            return;
+            return None;
         }
         // Normalise the winding so that inside means all edge functions >= 0.
         let (b, c) = if area > 0.0 { (b, c) } else { (c, b) };
-        out.push(ScreenTri {
+        Some(Projected {
             x: [a.0, b.0, c.0],
             y: [a.1, b.1, c.1],
             iz: [a.2, b.2, c.2],
+            ymin: ry0,
+            ymax: (ry1 as i32 as usize).min(self.height - 1),
+        })
+    }
+}
+
+/// A projected triangle before it is shaded.
+struct Projected {
+    x: [f32; 3],
+    y: [f32; 3],
+    iz: [f32; 3],
+    ymin: usize,
+    ymax: usize,
+}
+
+impl Projected {
+    fn finish(self, color: [u8; 3], id: u32) -> ScreenTri {
+        ScreenTri {
+            x: self.x,
+            y: self.y,
+            iz: self.iz,
             color,
             id,
-            ymin: ry0,
-            ymax: (ry1 as usize).min(self.height - 1),
-        });
+            ymin: self.ymin,
+            ymax: self.ymax,
+        }
     }
 }
 
@@ -173,24 +208,35 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
         let g0 = (c[0] * t.iz[0] + c[1] * t.iz[1] + c[2] * t.iz[2]) * inv_area;
         let ys = t.ymin.max(y0);
         let ye = t.ymax.min(y1 - 1);
-        // Each edge bounds x on a row at x = -(B y + C) / A; divide once per triangle.
-        let inv_a = [neg_recip(a[0]), neg_recip(a[1]), neg_recip(a[2])];
+        // Each edge bounds x on a row at x = -(B y + C) / A (divided once per triangle): from the
+        // left where A > 0, from the right where A < 0. Unused slots hold bounds that never
+        // bind (x >= 0 on the left, x <= width on the right).
+        let mut left = [(0.0f32, 0.0f32, 0.0f32); 2];
+        let mut right = [(0.0f32, wf, 1.0f32); 2];
+        let (mut nl, mut nr) = (0, 0);
+        // A horizontal edge (A = 0; at most one in a triangle with area) bounds the rows instead.
+        let mut flat = None;
+        for i in 0..3 {
+            if a[i] > 0.0 && nl < 2 {
+                left[nl] = (b[i], c[i], -1.0 / a[i]);
+                nl += 1;
+            } else if a[i] < 0.0 && nr < 2 {
+                right[nr] = (b[i], c[i], -1.0 / a[i]);
+                nr += 1;
+            } else if a[i] == 0.0 {
+                flat = Some((b[i], c[i]));
+            }
+        }
+        let bound = |(b, c, inv): (f32, f32, f32), py: f32| (b * py + c) * inv;
         for y in ys..=ye {
             let py = y as f32 + 0.5;
-            // The exact span of pixel centres inside all three edges on this row.
-            let (mut lo, mut hi) = (0.0f32, wf);
-            let mut empty = false;
-            for i in 0..3 {
-                let ey = b[i] * py + c[i];
-                if a[i] > 0.0 {
-                    lo = lo.max(ey * inv_a[i]);
-                } else if a[i] < 0.0 {
-                    hi = hi.min(ey * inv_a[i]);
-                } else if ey < 0.0 {
-                    empty = true;
-                }
+            if flat.is_some_and(|(b, c)| b * py + c < 0.0) {
+                continue;
             }
-            if empty || lo > hi {
+            // The exact span of pixel centres inside all three edges on this row.
+            let lo = bound(left[0], py).max(bound(left[1], py)).max(0.0);
+            let hi = bound(right[0], py).min(bound(right[1], py)).min(wf);
+            if lo > hi {
                 continue;
             }
             // Pixel centres x + 0.5 in [lo, hi]; lo >= 0 here, so casts truncate toward floor.
@@ -199,7 +245,7 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
             if hi < 0.0 || xs as f32 > hi {
                 continue;
             }
-            let xe = hi as usize;
+            let xe = hi as i32 as usize;
             let (k0, k1) = ((y - y0) * width + xs, (y - y0) * width + xe + 1);
             let mut iz = gx * (xs as f32 + 0.5) + gy * py + g0;
             let span = buf.depth[k0..k1]
@@ -218,25 +264,16 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
     }
 }
 
-fn neg_recip(v: f32) -> f32 {
-    if v == 0.0 {
-        0.0
-    } else {
-        -1.0 / v
-    }
-}
-
 /// `ceil` for values > -1 without a libm call (which x86-64 without SSE4.1 would make).
+/// Values here are screen coordinates; going through `i32` keeps the cast one instruction
+/// (float to `usize` is a long sequence on x86-64).
 fn ceil_pos(v: f32) -> usize {
     if v <= 0.0 {
         return 0;
     }
-    let i = v as usize;
-    if (i as f32) < v {
-        i + 1
-    } else {
-        i
-    }
+    let v = v.min(16_777_216.0);
+    let i = v as i32;
+    (if (i as f32) < v { i + 1 } else { i }) as usize
 }
 
 /// Fills the whole target, splitting its rows into `bands` filled in parallel.
