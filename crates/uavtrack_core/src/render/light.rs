@@ -5,6 +5,8 @@
 use super::raster::View;
 use crate::episode::Weather;
 use crate::geometry::Vec3;
+use std::cell::RefCell;
+use std::sync::Arc;
 
 fn smoothstep(a: f32, b: f32, x: f32) -> f32 {
     let t = ((x - a) / (b - a)).clamp(0.0, 1.0);
@@ -37,6 +39,8 @@ pub struct Lighting {
     pub rain: f32,
     /// Multiplier on ground colours for wet roads and puddles.
     pub wet_darkening: f32,
+    /// The weather's bits: everything here derives from them (the key of cached tables).
+    key: [u32; 9],
 }
 
 impl Lighting {
@@ -77,6 +81,7 @@ impl Lighting {
             fog_start: w.fog_distance * 0.25,
             rain,
             wet_darkening: 1.0 - 0.035 * w.wetness - 0.012 * w.precipitation_deposits,
+            key: w.values().map(f32::to_bits),
         }
     }
 
@@ -133,10 +138,6 @@ impl Lighting {
         bands: usize,
     ) {
         let w = view.width;
-        // Fog by distance, tabulated per metre as an 8-bit blend weight, once per frame.
-        let fog_lut: Vec<u16> = (0..FOG_LUT)
-            .map(|d| (self.fog(d as f32) * 256.0) as u16)
-            .collect();
         // Ray length per unit optical depth: sqrt(1 + u^2 + v^2), u per column, v per row.
         let u2: Vec<f32> = (0..w)
             .map(|x| ((x as f32 + 0.5 - view.cx) / view.fx).powi(2))
@@ -144,7 +145,7 @@ impl Lighting {
         let ctx = FinishCtx {
             light: self,
             view,
-            fog_lut,
+            tables: &self.tables(),
             u2,
             bounds,
         };
@@ -184,10 +185,67 @@ impl Lighting {
     }
 }
 
+/// The finish pass's tables, which depend on the weather alone: fog by distance (per metre, as
+/// an 8-bit blend weight), the sky gradient by elevation, the ground's and the fog's colours.
+struct Tables {
+    fog: Box<[u16; FOG_LUT]>,
+    sky: Box<[[u8; 3]; SKY_LUT]>,
+    lot: [u8; 3],
+    grass: [u8; 3],
+    fog_color: [u8; 3],
+}
+
+impl Lighting {
+    fn build_tables(&self) -> Tables {
+        let mut fog = Box::new([0u16; FOG_LUT]);
+        for (d, f) in fog.iter_mut().enumerate() {
+            *f = (self.fog(d as f32) * 256.0) as u16;
+        }
+        // The sun is added per pixel, only near its direction.
+        let mut sky = Box::new([[0u8; 3]; SKY_LUT]);
+        for (i, c) in sky.iter_mut().enumerate() {
+            *c = u8c(self.rainy(self.gradient(i as f32 / (SKY_LUT - 1) as f32)));
+        }
+        let g = self.lambert(Vec3::new(0.0, 0.0, 1.0)) * self.wet_darkening;
+        Tables {
+            fog,
+            sky,
+            lot: u8c(self.rainy([0.4 * g, 0.43 * g, 0.34 * g])),
+            grass: u8c(self.rainy([0.3 * g, 0.38 * g, 0.2 * g])),
+            fog_color: u8c(self.fog_color),
+        }
+    }
+
+    /// This weather's tables: each thread keeps the last few it built (an episode keeps its
+    /// weather, so frames after the first find them).
+    fn tables(&self) -> Arc<Tables> {
+        const KEEP: usize = 8;
+        thread_local! {
+            static CACHE: RefCell<Vec<([u32; 9], Arc<Tables>)>> = const { RefCell::new(Vec::new()) };
+        }
+        CACHE.with(|cell| {
+            let mut cache = cell.borrow_mut();
+            if let Some(k) = cache.iter().position(|(key, _)| *key == self.key) {
+                // Most recent last.
+                let hit = cache.remove(k);
+                let tables = hit.1.clone();
+                cache.push(hit);
+                return tables;
+            }
+            let tables = Arc::new(self.build_tables());
+            if cache.len() == KEEP {
+                cache.remove(0);
+            }
+            cache.push((self.key, tables.clone()));
+            tables
+        })
+    }
+}
+
 struct FinishCtx<'a> {
     light: &'a Lighting,
     view: &'a View,
-    fog_lut: Vec<u16>,
+    tables: &'a Tables,
     u2: Vec<f32>,
     bounds: [f32; 4],
 }
@@ -220,17 +278,17 @@ impl FinishCtx<'_> {
         let dx = rot.apply_inverse(Vec3::new(1.0 / view.fx, 0.0, 0.0));
         let dy = rot.apply_inverse(Vec3::new(0.0, 1.0 / view.fy, 0.0));
         let b = self.bounds;
-        let g = l.lambert(Vec3::new(0.0, 0.0, 1.0)) * l.wet_darkening;
-        let lot = u8c(l.rainy([0.4 * g, 0.43 * g, 0.34 * g]));
-        let grass = u8c(l.rainy([0.3 * g, 0.38 * g, 0.2 * g]));
-        let fog_c = u8c(l.fog_color);
-        // The sky gradient by elevation, tabulated; the sun is added only near its direction.
-        let sky_lut: Vec<[u8; 3]> = (0..SKY_LUT)
-            .map(|i| u8c(l.rainy(l.gradient(i as f32 / (SKY_LUT - 1) as f32))))
-            .collect();
-        let lut = &self.fog_lut;
-        // Clamping first lets the float-to-int cast skip its saturation checks.
-        let fog = |d: f32| lut[d.clamp(0.0, (FOG_LUT - 1) as f32) as usize];
+        let t = self.tables;
+        let (lot, grass, fog_c) = (t.lot, t.grass, t.fog_color);
+        // Clamped first, the index is in range: the casts skip their saturation checks and the
+        // mask (a no-op) lets the lookup skip its bounds check.
+        let fog =
+            |d: f32| t.fog[d.clamp(0.0, (FOG_LUT - 1) as f32) as i32 as usize & (FOG_LUT - 1)];
+        let sky_lut = |s: f32| {
+            t.sky[(s.clamp(0.0, 1.0) * (SKY_LUT - 1) as f32) as i32 as usize & (SKY_LUT - 1)]
+        };
+        // Ray length and its reciprocal along a row, in a loop of its own that vectorises.
+        let (mut lens, mut invs) = (vec![0.0f32; w], vec![0.0f32; w]);
         for (r, (rgb_row, depth_row)) in rgb
             .chunks_exact_mut(3 * w)
             .zip(depth.chunks_exact_mut(w))
@@ -238,13 +296,17 @@ impl FinishCtx<'_> {
         {
             let y = y0 + r;
             let v2 = ((y as f32 + 0.5 - view.cy) / view.fy).powi(2);
+            let one_v2 = 1.0 + v2;
+            for ((len, inv), u2) in lens.iter_mut().zip(invs.iter_mut()).zip(&self.u2) {
+                *len = (one_v2 + u2).sqrt();
+                *inv = 1.0 / *len;
+            }
             let mut here = d0 + dx * 0.5 + dy * (y as f32 + 0.5);
             let pixels = rgb_row
                 .chunks_exact_mut(3)
                 .zip(depth_row.iter_mut())
-                .zip(self.u2.iter());
-            for ((px, z), u2) in pixels {
-                let len = (1.0 + v2 + u2).sqrt();
+                .zip(lens.iter().zip(&invs));
+            for ((px, z), (&len, &inv)) in pixels {
                 let c = if z.is_finite() {
                     let f = fog(*z * len);
                     if f == 0 {
@@ -259,13 +321,10 @@ impl FinishCtx<'_> {
                     let inside = gx > b[0] && gx < b[2] && gy > b[1] && gy < b[3];
                     *z = t;
                     blend(if inside { lot } else { grass }, fog_c, fog(t * len))
+                } else if here.dot(l.sun) * inv > 0.96 {
+                    u8c(l.rainy(l.sky(here * inv)))
                 } else {
-                    let inv = 1.0 / len;
-                    if here.dot(l.sun) * inv > 0.96 {
-                        u8c(l.rainy(l.sky(here * inv)))
-                    } else {
-                        sky_lut[((here.z * inv).clamp(0.0, 1.0) * (SKY_LUT - 1) as f32) as usize]
-                    }
+                    sky_lut(here.z * inv)
                 };
                 here += dx;
                 px.copy_from_slice(&c);

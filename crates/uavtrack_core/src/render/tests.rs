@@ -242,3 +242,34 @@ fn a_reused_frame_equals_a_fresh_one() {
     );
     assert_eq!(reused, fresh);
 }
+
+#[test]
+fn weather_tables_from_the_cache_equal_fresh_ones() {
+    let mesh = wall_mesh();
+    let actors = [red_box_actor(30.0, 3.0)];
+    let uav = Pose4::new(0.0, 0.0, 5.0, 0.2);
+    let foggy = |k: usize| Weather {
+        fog_density: 5.0 * k as f32,
+        fog_distance: 40.0,
+        precipitation: 4.0 * k as f32,
+        ..noon()
+    };
+    let draw = |w: &Weather| {
+        render_camera(
+            &scene_with(&mesh, &actors, w),
+            &CameraModel::default(),
+            &uav,
+            &RenderOptions::default(),
+        )
+    };
+    // Built fresh, found in the cache, then built again after other weathers pushed it out.
+    let first = draw(&foggy(1));
+    assert_eq!(draw(&foggy(1)), first);
+    let other = draw(&foggy(2));
+    assert_ne!(other, first, "tables are per weather");
+    for k in 2..12 {
+        draw(&foggy(k));
+    }
+    assert_eq!(draw(&foggy(1)), first);
+    assert_eq!(draw(&foggy(2)), other);
+}
