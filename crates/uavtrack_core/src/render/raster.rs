@@ -121,6 +121,7 @@ impl View {
 
     /// Projects a camera-frame triangle in front of the near plane; `None` when it covers no
     /// pixel centre of the target.
+    #[inline(always)] // keeps the corners in registers (a call passes them through memory)
     fn setup(&self, pc: [Vec3; 3]) -> Option<Projected> {
         let a = self.project(pc[0]);
         let b = self.project(pc[1]);
