@@ -127,17 +127,17 @@ impl View {
         let b = self.project(pc[1]);
         let c = self.project(pc[2]);
         let (w, h) = (self.width as f32, self.height as f32);
-        let xmin = a.0.min(b.0).min(c.0);
-        let xmax = a.0.max(b.0).max(c.0);
-        let ymin = a.1.min(b.1).min(c.1);
-        let ymax = a.1.max(b.1).max(c.1);
+        let xmin = min_of(min_of(a.0, b.0), c.0);
+        let xmax = max_of(max_of(a.0, b.0), c.0);
+        let ymin = min_of(min_of(a.1, b.1), c.1);
+        let ymax = max_of(max_of(a.1, b.1), c.1);
         if xmax < 0.0 || ymax < 0.0 || xmin >= w || ymin >= h {
             return None;
         }
         // Rows and columns whose pixel centres (k + 0.5) the bounding box spans; a triangle
         // between centres covers no pixel at all.
-        let (ry0, ry1) = (ceil_pos(ymin - 0.5), (ymax - 0.5).min(h - 1.0));
-        let (cx0, cx1) = (ceil_pos(xmin - 0.5), (xmax - 0.5).min(w - 1.0));
+        let (ry0, ry1) = (ceil_pos(ymin - 0.5), min_of(ymax - 0.5, h - 1.0));
+        let (cx0, cx1) = (ceil_pos(xmin - 0.5), min_of(xmax - 0.5, w - 1.0));
         if ry1 < 0.0 || cx1 < 0.0 || ry0 as f32 > ry1 || cx0 as f32 > cx1 {
             return None;
         }
@@ -235,14 +235,14 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
                 continue;
             }
             // The exact span of pixel centres inside all three edges on this row.
-            let lo = bound(left[0], py).max(bound(left[1], py)).max(0.0);
-            let hi = bound(right[0], py).min(bound(right[1], py)).min(wf);
+            let lo = max_of(max_of(bound(left[0], py), bound(left[1], py)), 0.0);
+            let hi = min_of(min_of(bound(right[0], py), bound(right[1], py)), wf);
             if lo > hi {
                 continue;
             }
             // Pixel centres x + 0.5 in [lo, hi]; lo >= 0 here, so casts truncate toward floor.
             let xs = ceil_pos(lo - 0.5);
-            let hi = (hi - 0.5).min(wf - 1.0);
+            let hi = min_of(hi - 0.5, wf - 1.0);
             if hi < 0.0 || xs as f32 > hi {
                 continue;
             }
@@ -272,9 +272,29 @@ fn ceil_pos(v: f32) -> usize {
     if v <= 0.0 {
         return 0;
     }
-    let v = v.min(16_777_216.0);
+    let v = min_of(v, 16_777_216.0);
     let i = v as i32;
     (if (i as f32) < v { i + 1 } else { i }) as usize
+}
+
+/// `f32::max` for values that are never NaN (screen coordinates, finite by construction):
+/// a single instruction, without the NaN handling `f32::max` adds. Which of two equal values
+/// (+0 and -0) it returns makes no difference to any caller.
+fn max_of(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `f32::min` for values that are never NaN, as [`max_of`].
+fn min_of(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
 }
 
 /// Fills the whole target, splitting its rows into `bands` filled in parallel.
