@@ -193,6 +193,8 @@ struct Tables {
     lot: [u8; 3],
     grass: [u8; 3],
     fog_color: [u8; 3],
+    /// Distances below this (metres) index only zeros of `fog`: clear air.
+    clear: f32,
 }
 
 impl Lighting {
@@ -208,11 +210,12 @@ impl Lighting {
         }
         let g = self.lambert(Vec3::new(0.0, 0.0, 1.0)) * self.wet_darkening;
         Tables {
-            fog,
             sky,
             lot: u8c(self.rainy([0.4 * g, 0.43 * g, 0.34 * g])),
             grass: u8c(self.rainy([0.3 * g, 0.38 * g, 0.2 * g])),
             fog_color: u8c(self.fog_color),
+            clear: fog.iter().take_while(|&&f| f == 0).count() as f32,
+            fog,
         }
     }
 
@@ -308,7 +311,9 @@ impl FinishCtx<'_> {
                 .zip(lens.iter().zip(&invs));
             for ((px, z), (&len, &inv)) in pixels {
                 let c = if z.is_finite() {
-                    let f = fog(*z * len);
+                    // Near geometry is in clear air; only farther pixels look the fog up.
+                    let d = *z * len;
+                    let f = if d < t.clear { 0 } else { fog(d) };
                     if f == 0 {
                         here += dx;
                         continue; // clear air: the drawn colour stands
