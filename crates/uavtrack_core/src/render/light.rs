@@ -2,7 +2,7 @@
 //! sky with the sun disc, the analytic ground plane, fog by density and distance, rain and
 //! wetness. Everything is a pure function of the weather and the frame seed.
 
-use super::raster::View;
+use super::raster::{to_metres, View};
 use crate::episode::Weather;
 use crate::geometry::Vec3;
 use std::cell::RefCell;
@@ -126,7 +126,8 @@ impl Lighting {
         c
     }
 
-    /// Sky and ground where nothing was drawn; fog and rain everywhere. Rows are processed in
+    /// Sky and ground where nothing was drawn; fog and rain everywhere. `depth` comes in as
+    /// the rasterizer left it (reciprocal depth) and leaves in metres. Rows are processed in
     /// `bands` parallel groups.
     pub fn finish(
         &self,
@@ -290,7 +291,8 @@ impl FinishCtx<'_> {
         let sky_lut = |s: f32| {
             t.sky[(s.clamp(0.0, 1.0) * (SKY_LUT - 1) as f32) as i32 as usize & (SKY_LUT - 1)]
         };
-        // Ray length and its reciprocal along a row, in a loop of its own that vectorises.
+        // Per row, in a loop of its own that vectorises: ray lengths, their reciprocals, and
+        // depth in metres from the rasterizer's reciprocal depth.
         let (mut lens, mut invs) = (vec![0.0f32; w], vec![0.0f32; w]);
         for (r, (rgb_row, depth_row)) in rgb
             .chunks_exact_mut(3 * w)
@@ -300,9 +302,14 @@ impl FinishCtx<'_> {
             let y = y0 + r;
             let v2 = ((y as f32 + 0.5 - view.cy) / view.fy).powi(2);
             let one_v2 = 1.0 + v2;
-            for ((len, inv), u2) in lens.iter_mut().zip(invs.iter_mut()).zip(&self.u2) {
+            let per_pixel = lens
+                .iter_mut()
+                .zip(invs.iter_mut())
+                .zip(self.u2.iter().zip(depth_row.iter_mut()));
+            for ((len, inv), (u2, z)) in per_pixel {
                 *len = (one_v2 + u2).sqrt();
                 *inv = 1.0 / *len;
+                *z = to_metres(*z);
             }
             let mut here = d0 + dx * 0.5 + dy * (y as f32 + 0.5);
             let pixels = rgb_row
@@ -310,13 +317,18 @@ impl FinishCtx<'_> {
                 .zip(depth_row.iter_mut())
                 .zip(lens.iter().zip(&invs));
             for ((px, z), (&len, &inv)) in pixels {
-                let c = if z.is_finite() {
-                    // Near geometry is in clear air; only farther pixels look the fog up.
-                    let d = *z * len;
-                    let f = if d < t.clear { 0 } else { fog(d) };
+                // Near geometry is in clear air (the drawn colour stands); the sky's infinite
+                // depth is never near.
+                let d = *z * len;
+                if d < t.clear {
+                    here += dx;
+                    continue;
+                }
+                let c = if *z < f32::INFINITY {
+                    let f = fog(d);
                     if f == 0 {
                         here += dx;
-                        continue; // clear air: the drawn colour stands
+                        continue;
                     }
                     blend([px[0], px[1], px[2]], fog_c, f)
                 } else if here.z < -1e-4 && o.z > 0.0 {

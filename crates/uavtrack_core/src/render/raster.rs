@@ -182,8 +182,7 @@ impl Projected {
 
 /// Fills rows `y0 .. y0 + rows` of the target from `tris` (buffers hold exactly those rows).
 ///
-/// The depth buffer holds reciprocal depth (larger is nearer) so that no fragment divides;
-/// [`fill`] converts it to metres at the end.
+/// The depth buffer holds reciprocal depth (larger is nearer) so that no fragment divides.
 fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buffers<'_>) {
     let y1 = y0 + rows;
     let wf = width as f32;
@@ -299,8 +298,8 @@ fn min_of(a: f32, b: f32) -> f32 {
 
 /// Fills the whole target, splitting its rows into `bands` filled in parallel.
 ///
-/// `buf.depth` must come in filled with zeros (reciprocal depth of "nothing"); it leaves in
-/// metres, infinity where nothing was drawn.
+/// `buf.depth` must come in filled with zeros (reciprocal depth of "nothing") and leaves
+/// holding reciprocal depth: [`to_metres`] converts it (the finish pass does, as it goes).
 pub fn fill(tris: &[ScreenTri], width: usize, height: usize, bands: usize, buf: Buffers<'_>) {
     let rows = height.div_ceil(bands.max(1)).max(1);
     if bands <= 1 {
@@ -327,8 +326,14 @@ pub fn fill(tris: &[ScreenTri], width: usize, height: usize, bands: usize, buf: 
             },
         );
     }
-    for d in buf.depth.iter_mut() {
-        *d = if *d > 0.0 { 1.0 / *d } else { f32::INFINITY };
+}
+
+/// Depth in metres from the rasterizer's reciprocal depth (infinity where nothing was drawn).
+pub fn to_metres(iz: f32) -> f32 {
+    if iz > 0.0 {
+        1.0 / iz
+    } else {
+        f32::INFINITY
     }
 }
 
