@@ -284,13 +284,10 @@ impl FinishCtx<'_> {
         let b = self.bounds;
         let t = self.tables;
         let (lot, grass, fog_c) = (t.lot, t.grass, t.fog_color);
-        // Clamped first, the index is in range: the casts skip their saturation checks and the
-        // mask (a no-op) lets the lookup skip its bounds check.
-        let fog =
-            |d: f32| t.fog[d.clamp(0.0, (FOG_LUT - 1) as f32) as i32 as usize & (FOG_LUT - 1)];
-        let sky_lut = |s: f32| {
-            t.sky[(s.clamp(0.0, 1.0) * (SKY_LUT - 1) as f32) as i32 as usize & (SKY_LUT - 1)]
-        };
+        // Casts to u8 and u16 saturate, which is the clamp at 0 (NaN included) and at the
+        // table's end, in fewer instructions than an explicit clamp before a cast to i32.
+        let fog = |d: f32| t.fog[usize::from((d as u16).min((FOG_LUT - 1) as u16))];
+        let sky_lut = |s: f32| t.sky[usize::from((s * (SKY_LUT - 1) as f32) as u8)];
         // Per row, in a loop of its own that vectorises: ray lengths, their reciprocals, and
         // depth in metres from the rasterizer's reciprocal depth.
         let (mut lens, mut invs) = (vec![0.0f32; w], vec![0.0f32; w]);

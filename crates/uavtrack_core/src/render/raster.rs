@@ -65,6 +65,8 @@ impl View {
         shade: &dyn Fn(&Tri) -> Option<[u8; 3]>,
         out: &mut Vec<ScreenTri>,
     ) {
+        // Screen coordinates go through u16 casts (see `ceil_pos`).
+        assert!(self.width < 65535 && self.height < 65535, "frame too large");
         for t in tris {
             if t.flags & skip != 0 {
                 continue;
@@ -152,7 +154,7 @@ impl View {
             y: [a.1, b.1, c.1],
             iz: [a.2, b.2, c.2],
             ymin: ry0,
-            ymax: (ry1 as i32 as usize).min(self.height - 1),
+            ymax: usize::from(ry1 as u16).min(self.height - 1), // 0 <= ry1 < height
         })
     }
 }
@@ -245,7 +247,7 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
             if hi < 0.0 || xs as f32 > hi {
                 continue;
             }
-            let xe = hi as i32 as usize;
+            let xe = usize::from(hi as u16); // 0 <= hi < width
             let (k0, k1) = ((y - y0) * width + xs, (y - y0) * width + xe + 1);
             let mut iz = gx * (xs as f32 + 0.5) + gy * py + g0;
             let span = buf.depth[k0..k1]
@@ -264,16 +266,12 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
     }
 }
 
-/// `ceil` for values > -1 without a libm call (which x86-64 without SSE4.1 would make).
-/// Values here are screen coordinates; going through `i32` keeps the cast one instruction
-/// (float to `usize` is a long sequence on x86-64).
+/// `ceil` of a screen coordinate (below 65535; negative ones give 0) without a libm call
+/// (which x86-64 without SSE4.1 would make): the cast to `u16` saturates, so it is the clamp
+/// at 0 as well, in fewer instructions than a cast to a wider integer.
 fn ceil_pos(v: f32) -> usize {
-    if v <= 0.0 {
-        return 0;
-    }
-    let v = min_of(v, 16_777_216.0);
-    let i = v as i32;
-    (if (i as f32) < v { i + 1 } else { i }) as usize
+    let i = v as u16;
+    usize::from(i) + usize::from(f32::from(i) < v)
 }
 
 /// `f32::max` for values that are never NaN (screen coordinates, finite by construction):
@@ -301,6 +299,8 @@ fn min_of(a: f32, b: f32) -> f32 {
 /// `buf.depth` must come in filled with zeros (reciprocal depth of "nothing") and leaves
 /// holding reciprocal depth: [`to_metres`] converts it (the finish pass does, as it goes).
 pub fn fill(tris: &[ScreenTri], width: usize, height: usize, bands: usize, buf: Buffers<'_>) {
+    // Screen coordinates go through u16 casts (see `ceil_pos`).
+    assert!(width < 65535 && height < 65535, "frame too large");
     let rows = height.div_ceil(bands.max(1)).max(1);
     if bands <= 1 {
         fill_band(
