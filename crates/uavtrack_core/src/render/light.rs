@@ -143,12 +143,21 @@ impl Lighting {
         let u2: Vec<f32> = (0..w)
             .map(|x| ((x as f32 + 0.5 - view.cx) / view.fx).powi(2))
             .collect();
+        // The glow reaches rays within acos(0.96) (16.3 degrees) of the sun, and the view's
+        // rays lie within the angle of its corners from the optical axis. With the sun farther
+        // from the axis than both (and a degree to spare for rounding), no pixel shows it.
+        let corner = ((view.cx / view.fx).powi(2) + (view.cy / view.fy).powi(2))
+            .sqrt()
+            .atan();
+        let reach = corner + 0.96f32.acos() + 1f32.to_radians();
+        let forward = view.cam.rot.apply_inverse(Vec3::new(0.0, 0.0, 1.0));
         let ctx = FinishCtx {
             light: self,
             view,
             tables: &self.tables(),
             u2,
             bounds,
+            sun_in_view: reach >= std::f32::consts::PI || forward.dot(self.sun) >= reach.cos(),
         };
         let rows_per = view.height.div_ceil(bands.max(1)).max(1);
         if bands <= 1 {
@@ -252,6 +261,8 @@ struct FinishCtx<'a> {
     tables: &'a Tables,
     u2: Vec<f32>,
     bounds: [f32; 4],
+    /// Whether the sun's disc or glow may show in this view (else no pixel needs the test).
+    sun_in_view: bool,
 }
 
 fn blend(c: [u8; 3], to: [u8; 3], wgt: u16) -> [u8; 3] {
@@ -335,7 +346,7 @@ impl FinishCtx<'_> {
                     let inside = gx > b[0] && gx < b[2] && gy > b[1] && gy < b[3];
                     *z = t;
                     blend(if inside { lot } else { grass }, fog_c, fog(t * len))
-                } else if here.dot(l.sun) * inv > 0.96 {
+                } else if self.sun_in_view && here.dot(l.sun) * inv > 0.96 {
                     u8c(l.rainy(l.sky(here * inv)))
                 } else {
                     sky_lut(here.z * inv)

@@ -273,3 +273,31 @@ fn weather_tables_from_the_cache_equal_fresh_ones() {
     assert_eq!(draw(&foggy(1)), first);
     assert_eq!(draw(&foggy(2)), other);
 }
+
+#[test]
+fn the_sun_shows_only_where_the_camera_faces_it() {
+    let empty = StaticMesh::from_mesh(Mesh::default(), [-200.0, -200.0, 200.0, 200.0]);
+    let w = Weather {
+        sun_altitude_angle: 20.0,
+        sun_azimuth_angle: 40.0,
+        ..noon()
+    };
+    let sunlit = |yaw_deg: f32| {
+        let f = render_camera(
+            &scene_with(&empty, &[], &w),
+            &CameraModel::default(),
+            &Pose4::new(0.0, 0.0, 5.0, yaw_deg.to_radians()),
+            &RenderOptions::default(),
+        );
+        f.rgb
+            .chunks_exact(3)
+            .filter(|p| p[0] >= 250 && p[1] >= 235)
+            .count()
+    };
+    assert!(sunlit(40.0) > 0, "facing the sun, its disc shows");
+    assert!(
+        sunlit(70.0) > 0,
+        "the sun off the axis but in view still shows"
+    );
+    assert_eq!(sunlit(220.0), 0, "with the sun behind, no pixel is the sun");
+}
