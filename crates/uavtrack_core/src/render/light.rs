@@ -274,12 +274,10 @@ fn blend(c: [u8; 3], to: [u8; 3], wgt: u16) -> [u8; 3] {
     ]
 }
 
-fn u8c(c: [f32; 3]) -> [u8; 3] {
-    [
-        (c[0].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
-        (c[1].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
-        (c[2].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
-    ]
+/// A colour in [0, 1] to bytes, rounded. The cast to `u8` saturates, which is the clamp to
+/// [0, 1] (NaN to 0) as well: the same bytes as clamping first, in fewer instructions.
+pub(super) fn u8c(c: [f32; 3]) -> [u8; 3] {
+    c.map(|v| (v * 255.0 + 0.5) as u8)
 }
 
 impl FinishCtx<'_> {

@@ -140,14 +140,6 @@ impl Frustum {
     }
 }
 
-fn to_u8(c: [f32; 3]) -> [u8; 3] {
-    [
-        (c[0].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
-        (c[1].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
-        (c[2].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
-    ]
-}
-
 /// Everything a frame is drawn from.
 pub struct Scene<'a> {
     pub mesh: &'a StaticMesh,
@@ -390,7 +382,7 @@ fn draw_into(scene: &Scene<'_>, view: &View, bands: usize, buf: Buffers<'_>) {
             c = [c[0] * k, c[1] * k, c[2] * k];
         }
         let c = light.rainy(c);
-        Some(to_u8(c))
+        Some(light::u8c(c))
     };
     // Per-thread scratch lists: a frame's triangles are rebuilt every frame, their memory is not.
     thread_local! {
