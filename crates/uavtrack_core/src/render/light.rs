@@ -229,10 +229,9 @@ impl Lighting {
         }
     }
 
-    /// This weather's tables: each thread keeps the last few it built (an episode keeps its
-    /// weather, so frames after the first find them).
+    /// This weather's tables: each thread keeps the last [`TABLES_KEPT`] it built (an episode
+    /// keeps its weather, so its frames after the first find them).
     fn tables(&self) -> Arc<Tables> {
-        const KEEP: usize = 8;
         thread_local! {
             static CACHE: RefCell<Vec<([u32; 9], Arc<Tables>)>> = const { RefCell::new(Vec::new()) };
         }
@@ -246,7 +245,7 @@ impl Lighting {
                 return tables;
             }
             let tables = Arc::new(self.build_tables());
-            if cache.len() == KEEP {
+            if cache.len() == TABLES_KEPT {
                 cache.remove(0);
             }
             cache.push((self.key, tables.clone()));
@@ -355,6 +354,10 @@ impl FinishCtx<'_> {
         }
     }
 }
+
+/// Weathers whose tables each thread keeps (about 5 KB each): enough for the worlds of a
+/// typical vectorised run, each with its own weather, stepped on a few threads.
+pub(super) const TABLES_KEPT: usize = 64;
 
 const FOG_LUT: usize = 2048;
 const SKY_LUT: usize = 256;

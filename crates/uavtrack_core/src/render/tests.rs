@@ -267,7 +267,7 @@ fn weather_tables_from_the_cache_equal_fresh_ones() {
     assert_eq!(draw(&foggy(1)), first);
     let other = draw(&foggy(2));
     assert_ne!(other, first, "tables are per weather");
-    for k in 2..12 {
+    for k in 2..light::TABLES_KEPT + 4 {
         draw(&foggy(k));
     }
     assert_eq!(draw(&foggy(1)), first);
