@@ -23,14 +23,71 @@ pub struct View {
 /// A triangle in screen space, ready to fill.
 #[derive(Clone, Copy, Debug)]
 pub struct ScreenTri {
-    x: [f32; 3],
-    y: [f32; 3],
-    /// Reciprocal view depth at each vertex (interpolates linearly on screen).
-    iz: [f32; 3],
+    edges: Edges,
     pub color: [u8; 3],
     pub id: u32,
     ymin: usize,
     ymax: usize,
+}
+
+/// What the fill needs of a triangle's edges and depth, set up once when it is projected
+/// (not again in every band, nor in the fill's loop, where its divisions would stall rows).
+#[derive(Clone, Copy, Debug)]
+struct Edges {
+    /// Each edge bounds x on a row at x = -(B y + C) / A, held as (B, C, -1 / A): from the
+    /// left where A > 0, from the right where A < 0. A triangle with area has one or two of
+    /// each; unused slots hold bounds that never bind (x >= 0 on the left, x <= width on the
+    /// right).
+    left: [(f32, f32, f32); 2],
+    right: [(f32, f32, f32); 2],
+    /// A horizontal edge (A = 0; at most one) as (B, C): it bounds the rows instead.
+    flat: Option<(f32, f32)>,
+    /// 1/z is affine on screen: iz(x, y) = gx * x + gy * y + g0.
+    gx: f32,
+    gy: f32,
+    g0: f32,
+}
+
+impl Edges {
+    /// From the corners' screen x, y and reciprocal depth, wound so that inside means all
+    /// edge functions >= 0, on a target `wf` pixels wide.
+    fn new(x: [f32; 3], y: [f32; 3], iz: [f32; 3], wf: f32) -> Self {
+        let [x0, x1, x2] = x;
+        let [yv0, yv1, yv2] = y;
+        let area = (x1 - x0) * (yv2 - yv0) - (yv1 - yv0) * (x2 - x0);
+        let inv_area = 1.0 / area;
+        // Edge functions e_i(x, y) = A_i x + B_i y + C_i, opposite vertex i.
+        let a = [yv1 - yv2, yv2 - yv0, yv0 - yv1];
+        let b = [x2 - x1, x0 - x2, x1 - x0];
+        let c = [
+            x1 * yv2 - x2 * yv1,
+            x2 * yv0 - x0 * yv2,
+            x0 * yv1 - x1 * yv0,
+        ];
+        let mut left = [(0.0f32, 0.0f32, 0.0f32); 2];
+        let mut right = [(0.0f32, wf, 1.0f32); 2];
+        let (mut nl, mut nr) = (0, 0);
+        let mut flat = None;
+        for i in 0..3 {
+            if a[i] > 0.0 && nl < 2 {
+                left[nl] = (b[i], c[i], -1.0 / a[i]);
+                nl += 1;
+            } else if a[i] < 0.0 && nr < 2 {
+                right[nr] = (b[i], c[i], -1.0 / a[i]);
+                nr += 1;
+            } else if a[i] == 0.0 {
+                flat = Some((b[i], c[i]));
+            }
+        }
+        Self {
+            left,
+            right,
+            flat,
+            gx: (a[0] * iz[0] + a[1] * iz[1] + a[2] * iz[2]) * inv_area,
+            gy: (b[0] * iz[0] + b[1] * iz[1] + b[2] * iz[2]) * inv_area,
+            g0: (c[0] * iz[0] + c[1] * iz[1] + c[2] * iz[2]) * inv_area,
+        }
+    }
 }
 
 /// The per-frame buffers of one render target.
@@ -87,7 +144,7 @@ impl View {
             if pc.iter().all(|p| p.z >= self.near) {
                 if let Some(st) = self.setup(pc) {
                     if let Some(color) = shade(t) {
-                        out.push(st.finish(color, t.id));
+                        out.push(st.finish(color, t.id, self.width as f32));
                     }
                 }
                 continue;
@@ -116,7 +173,7 @@ impl View {
                     color = Some(shade(t));
                 }
                 let Some(Some(c)) = color else { break };
-                out.push(st.finish(c, t.id));
+                out.push(st.finish(c, t.id, self.width as f32));
             }
         }
     }
@@ -169,11 +226,10 @@ struct Projected {
 }
 
 impl Projected {
-    fn finish(self, color: [u8; 3], id: u32) -> ScreenTri {
+    /// The triangle ready to fill a target `wf` pixels wide.
+    fn finish(self, color: [u8; 3], id: u32, wf: f32) -> ScreenTri {
         ScreenTri {
-            x: self.x,
-            y: self.y,
-            iz: self.iz,
+            edges: Edges::new(self.x, self.y, self.iz, wf),
             color,
             id,
             ymin: self.ymin,
@@ -192,43 +248,16 @@ fn fill_band(tris: &[ScreenTri], width: usize, y0: usize, rows: usize, buf: Buff
         if t.ymax < y0 || t.ymin >= y1 {
             continue;
         }
-        let [x0, x1, x2] = t.x;
-        let [yv0, yv1, yv2] = t.y;
-        let area = (x1 - x0) * (yv2 - yv0) - (yv1 - yv0) * (x2 - x0);
-        let inv_area = 1.0 / area;
-        // Edge functions e_i(x, y) = A_i x + B_i y + C_i, opposite vertex i.
-        let a = [yv1 - yv2, yv2 - yv0, yv0 - yv1];
-        let b = [x2 - x1, x0 - x2, x1 - x0];
-        let c = [
-            x1 * yv2 - x2 * yv1,
-            x2 * yv0 - x0 * yv2,
-            x0 * yv1 - x1 * yv0,
-        ];
-        // 1/z is affine on screen: iz(x, y) = gx * x + gy * y + g0.
-        let gx = (a[0] * t.iz[0] + a[1] * t.iz[1] + a[2] * t.iz[2]) * inv_area;
-        let gy = (b[0] * t.iz[0] + b[1] * t.iz[1] + b[2] * t.iz[2]) * inv_area;
-        let g0 = (c[0] * t.iz[0] + c[1] * t.iz[1] + c[2] * t.iz[2]) * inv_area;
+        let Edges {
+            left,
+            right,
+            flat,
+            gx,
+            gy,
+            g0,
+        } = t.edges;
         let ys = t.ymin.max(y0);
         let ye = t.ymax.min(y1 - 1);
-        // Each edge bounds x on a row at x = -(B y + C) / A (divided once per triangle): from the
-        // left where A > 0, from the right where A < 0. Unused slots hold bounds that never
-        // bind (x >= 0 on the left, x <= width on the right).
-        let mut left = [(0.0f32, 0.0f32, 0.0f32); 2];
-        let mut right = [(0.0f32, wf, 1.0f32); 2];
-        let (mut nl, mut nr) = (0, 0);
-        // A horizontal edge (A = 0; at most one in a triangle with area) bounds the rows instead.
-        let mut flat = None;
-        for i in 0..3 {
-            if a[i] > 0.0 && nl < 2 {
-                left[nl] = (b[i], c[i], -1.0 / a[i]);
-                nl += 1;
-            } else if a[i] < 0.0 && nr < 2 {
-                right[nr] = (b[i], c[i], -1.0 / a[i]);
-                nr += 1;
-            } else if a[i] == 0.0 {
-                flat = Some((b[i], c[i]));
-            }
-        }
         let bound = |(b, c, inv): (f32, f32, f32), py: f32| (b * py + c) * inv;
         for y in ys..=ye {
             let py = y as f32 + 0.5;
