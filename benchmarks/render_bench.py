@@ -24,9 +24,10 @@ import numpy as np
 import uavtrack
 from uavtrack import _core
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sections import write_section  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
-BENCHMARKS = ROOT / "BENCHMARKS.md"
-START, END = "<!-- render:start -->", "<!-- render:end -->"
 
 
 def pybullet():
@@ -152,7 +153,6 @@ def main() -> int:
     without = closed_loop(False)
     print(f"closed loop: {with_images:.0f} steps/s with rendering, {without:.0f} without")
     lines = [
-        START,
         "## Renderer (`python benchmarks/render_bench.py`)",
         "",
         f"Measured {date.today().isoformat()} on {os.cpu_count()} cores, one run. The same "
@@ -186,16 +186,9 @@ def main() -> int:
         + "; >= 1,000 closed-loop steps/s with rendering on 2 threads: "
         + ("met" if with_images >= 1000 else "not met")
         + ".",
-        END,
     ]
     section = "\n".join(lines)
-    text_md = BENCHMARKS.read_text()
-    if START in text_md:
-        head, rest = text_md.split(START, 1)
-        text_md = head + section + rest.split(END, 1)[1]
-    else:
-        text_md = text_md.rstrip() + "\n\n" + section + "\n"
-    BENCHMARKS.write_text(text_md)
+    write_section("render", section)
     print(section)
     return 0
 
