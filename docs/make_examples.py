@@ -56,14 +56,27 @@ EXAMPLES = [
 ]
 
 
-def find_spec(town: str, seed: int, target: str, distance: str, kind: str | None) -> dict:
-    """The first spec from `seed` on whose target is of `kind` (car, bicycle, child, ...)."""
+def find_spec(
+    town: str, seed: int, target: str, distance: str, kind: str | None, candidates: int = 8
+) -> dict:
+    """The spec whose target of `kind` (car, bicycle, child, ...) shows best.
+
+    Of the first `candidates` specs from `seed` with such a target, the one whose target covers
+    the most pixels of the native frame: a reader should find the target from the instruction.
+    """
+    found = []
     for s in range(seed, seed + 400):
         spec = uavtrack.sample_spec(town, s, target, distance, generic_phrase=0.0)
         phrase = spec["phrase"]
         if kind is None or kind in phrase or (kind == "car" and phrase.endswith("vehicle")):
-            return spec
-    raise RuntimeError(f"no {kind} target found in {town}")
+            world = _core.World(json.dumps(spec))
+            ids = world.render_buffers(True, False)["ids"]
+            found.append((int((ids == world.target_index + 1).sum()), -s, spec))
+            if len(found) == candidates:
+                break
+    if not found:
+        raise RuntimeError(f"no {kind} target found in {town}")
+    return max(found, key=lambda f: f[:2])[2]
 
 
 def main() -> None:
