@@ -21,6 +21,7 @@ pub struct CameraFeed {
     pub pixel_fraction: f32,
     pub options: RenderOptions,
     scratch: Frame,
+    solo: Frame,
 }
 
 impl CameraFeed {
@@ -33,6 +34,7 @@ impl CameraFeed {
             pixel_fraction: 0.0,
             options,
             scratch: Frame::default(),
+            solo: Frame::default(),
         }
     }
 
@@ -61,7 +63,14 @@ impl CameraFeed {
         self.frames.copy_within(self.frame_len.., 0);
         let newest = (HISTORY - 1) * self.frame_len;
         self.frames[newest..].copy_from_slice(&self.scratch.rgb);
-        let alone = solo_coverage(&actors[target], target, camera, uav, &self.options);
+        let alone = solo_coverage(
+            &actors[target],
+            target,
+            camera,
+            uav,
+            &self.options,
+            &mut self.solo,
+        );
         let seen = self.scratch.pixels_of(target);
         self.pixel_fraction = if alone == 0 {
             0.0

@@ -258,6 +258,7 @@ pub fn solo_coverage(
     camera: &CameraModel,
     uav: &Pose4,
     opts: &RenderOptions,
+    scratch: &mut Frame,
 ) -> usize {
     let view = camera_view(camera, uav, opts);
     let mut m = Mesh::default();
@@ -265,7 +266,12 @@ pub fn solo_coverage(
     let mut screen = Vec::with_capacity(m.tris.len());
     view.project_tris(&m.tris, NIGHT_ONLY, &|_| Some([255, 255, 255]), &mut screen);
     let (w, h) = (view.width, view.height);
-    let mut f = Frame::blank(w, h);
+    // A reused frame, reset to blank: a fresh one each step costs page faults, not just zeros.
+    let f = scratch;
+    (f.width, f.height) = (w, h);
+    reset(&mut f.rgb, w * h * 3, 0);
+    reset(&mut f.depth, w * h, 0.0);
+    reset(&mut f.ids, w * h, 0);
     fill(
         &screen,
         w,

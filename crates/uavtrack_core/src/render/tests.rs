@@ -301,3 +301,29 @@ fn the_sun_shows_only_where_the_camera_faces_it() {
     );
     assert_eq!(sunlit(220.0), 0, "with the sun behind, no pixel is the sun");
 }
+
+#[test]
+fn solo_coverage_in_a_reused_frame_equals_a_fresh_one() {
+    let cam = CameraModel::default();
+    let uav = Pose4::new(0.0, 0.0, 4.5, 0.0);
+    let near = red_box_actor(12.0, 0.0);
+    let far = red_box_actor(30.0, 2.0);
+    let policy = RenderOptions::default();
+    let native = RenderOptions {
+        native: true,
+        ..RenderOptions::default()
+    };
+    let mut scratch = Frame::default();
+    // Sizes and contents change between calls; each count must equal a fresh frame's.
+    for (actor, opts) in [
+        (&near, &native),
+        (&far, &policy),
+        (&near, &policy),
+        (&far, &native),
+    ] {
+        let fresh = solo_coverage(actor, 0, &cam, &uav, opts, &mut Frame::default());
+        let reused = solo_coverage(actor, 0, &cam, &uav, opts, &mut scratch);
+        assert!(fresh > 0);
+        assert_eq!(reused, fresh);
+    }
+}
