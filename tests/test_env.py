@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 
@@ -134,6 +136,11 @@ def test_vec_env_matches_single_envs():
             assert out["tracked"][i] == info["tracked"]
     with pytest.raises(InvalidActionError, match=r"\(3, 25, 4\)"):
         vec.step(np.zeros((2, 25, 4), np.float32))
+    results = vec.results()
+    assert [json.loads(vec._world.result_json(i)) for i in range(3)] == results
+    assert results[1] == singles[1].result()
+    with pytest.raises(uavtrack.errors.InvalidParameterError, match="index"):
+        vec._world.result_json(3)
 
 
 def test_vec_env_thread_count_does_not_matter():

@@ -110,13 +110,17 @@ class _Episode:
 
 
 def _run_single(
-    policy: Policy, ep: Episode, warm: _Warmup, video: EpisodeVideo | None = None
+    policy: Policy, ep: Episode, warm: _Warmup, video_path: Path | None = None
 ) -> tuple[dict, dict]:
-    """Latency mode: one world, one policy call per step."""
+    """Latency mode: one world, one policy call per step; a GIF of it to `video_path` if given."""
+    video = EpisodeVideo(ep.instruction) if video_path is not None else None
     try:
-        return _run_single_inner(policy, ep, warm, video)
+        return _run_loop(policy, ep, warm, video)
     except PolicyRuntimeError as e:
         raise PolicyRuntimeError(f"{e} (episode {ep.key})") from e
+    finally:
+        if video is not None:
+            video.save(video_path)
 
 
 def _film(video: EpisodeVideo | None, world: Any, out: dict[str, Any]) -> None:
@@ -126,7 +130,7 @@ def _film(video: EpisodeVideo | None, world: Any, out: dict[str, Any]) -> None:
         video.add(images[-1] if images is not None else world.render(), int(out["step"]), out)
 
 
-def _run_single_inner(
+def _run_loop(
     policy: Policy, ep: Episode, warm: _Warmup, video: EpisodeVideo | None
 ) -> tuple[dict, dict]:
     clock = time.perf_counter_ns
@@ -217,7 +221,7 @@ def _run_batched(
         for i, s in enumerate(slots):
             if s is None or not done[i]:
                 continue
-            yield s.finish(json.loads(vec.results_json()[i]))
+            yield s.finish(json.loads(vec.result_json(i)))
             nxt = next(queue, None)
             slots[i] = None if nxt is None else _Episode(nxt, policy, n)
             if nxt is not None:
@@ -227,17 +231,9 @@ def _run_batched(
             obs = vec.observation()
 
 
-def _run_filmed(
-    policy: Policy, ep: Episode, warm: _Warmup, run_dir: Path, film: bool
-) -> tuple[dict, dict]:
-    """:func:`_run_single`, recording a GIF of the episode into ``videos/`` if `film`."""
-    if not film:
-        return _run_single(policy, ep, warm)
-    video = EpisodeVideo(ep.instruction)
-    try:
-        return _run_single(policy, ep, warm, video)
-    finally:
-        video.save(run_dir / "videos" / (ep.key.replace("/", "_") + ".gif"))
+def _video_path(run_dir: Path, ep: Episode) -> Path:
+    """Where the GIF of an episode goes."""
+    return run_dir / "videos" / (ep.key.replace("/", "_") + ".gif")
 
 
 def _policy_info(policy: Policy) -> dict[str, Any]:
@@ -432,7 +428,8 @@ def _execute(
         ) as bar:
             if batch == 1:
                 stream = (
-                    _run_filmed(policy, ep, warm, run_dir, k < videos) for k, ep in enumerate(todo)
+                    _run_single(policy, ep, warm, _video_path(run_dir, ep) if k < videos else None)
+                    for k, ep in enumerate(todo)
                 )
             else:
                 stream = _run_batched(policy, todo, batch, warm, threads) if todo else iter(())

@@ -116,10 +116,11 @@ def latency_summary(timings: Iterable[dict[str, Any]]) -> dict[str, Any] | None:
 
 def _group_stats(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     n = len(episodes)
+    successes = sum(bool(e["success"]) for e in episodes)
     return {
         "episodes": n,
-        "successes": sum(bool(e["success"]) for e in episodes),
-        "sr": sum(bool(e["success"]) for e in episodes) / n if n else 0.0,
+        "successes": successes,
+        "sr": successes / n if n else 0.0,
         "atf": sum(e["tracked_steps"] for e in episodes) / n if n else 0.0,
     }
 

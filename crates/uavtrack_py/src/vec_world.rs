@@ -172,6 +172,20 @@ impl PyVecWorld {
         ])?))
     }
 
+    /// World `index`'s episode result as JSON.
+    fn result_json(&self, py: Python<'_>, index: usize) -> PyResult<String> {
+        let n = self.inner.len();
+        match self.inner.worlds.get(index) {
+            Some(w) => Ok(serde_json::to_string(&w.result()).unwrap_or_default()),
+            None => Err(uavtrack_core::CoreError::InvalidParameter {
+                name: "index".into(),
+                got: index.to_string(),
+                expected: format!("a world index in [0, {n})"),
+            })
+            .py_err(py),
+        }
+    }
+
     fn results_json(&self) -> Vec<String> {
         self.inner
             .worlds
