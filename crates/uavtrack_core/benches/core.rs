@@ -9,8 +9,9 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughpu
 use std::hint::black_box;
 use std::time::Duration;
 use uavtrack_core::actors::TargetType;
-use uavtrack_core::episode::{EpisodeSpec, SamplerOptions};
+use uavtrack_core::episode::EpisodeSpec;
 use uavtrack_core::geometry::CameraModel;
+use uavtrack_core::protocol::Protocol;
 use uavtrack_core::rng::Rng;
 use uavtrack_core::runner::{pool, run_episodes, BuiltinPolicy, VecWorld};
 use uavtrack_core::scoring::DistanceCategory;
@@ -24,12 +25,12 @@ fn spec(town: &str, seed: u64, tt: TargetType) -> EpisodeSpec {
         seed,
         tt,
         DistanceCategory::Suitable,
-        &SamplerOptions::default(),
+        &Protocol::default(),
     )
     .unwrap();
     // Benchmarks measure stepping, not episode ends.
-    s.scoring.tolerance = u32::MAX;
-    s.scoring.horizon = u32::MAX;
+    s.protocol.tolerance = u32::MAX;
+    s.protocol.horizon = u32::MAX;
     s
 }
 
@@ -128,10 +129,10 @@ fn closed_loop(c: &mut Criterion) {
                 100 + k as u64,
                 tt,
                 DistanceCategory::Suitable,
-                &SamplerOptions::default(),
+                &Protocol::default(),
             )
             .unwrap();
-            s.scoring.horizon = 150;
+            s.protocol.horizon = 150;
             s
         })
         .collect();
@@ -164,8 +165,8 @@ fn closed_loop(c: &mut Criterion) {
         .iter()
         .map(|s| {
             let mut s = s.clone();
-            s.scoring.tolerance = u32::MAX;
-            s.scoring.horizon = u32::MAX;
+            s.protocol.tolerance = u32::MAX;
+            s.protocol.horizon = u32::MAX;
             s
         })
         .collect();

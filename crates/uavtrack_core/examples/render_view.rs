@@ -2,7 +2,8 @@
 
 use std::io::Write;
 use uavtrack_core::actors::TargetType;
-use uavtrack_core::episode::{EpisodeSpec, SamplerOptions};
+use uavtrack_core::episode::EpisodeSpec;
+use uavtrack_core::protocol::Protocol;
 use uavtrack_core::render::RenderOptions;
 use uavtrack_core::scoring::DistanceCategory;
 use uavtrack_core::world::{World, WorldConfig};
@@ -19,7 +20,7 @@ fn main() {
         a[2].parse().unwrap(),
         tt,
         DistanceCategory::Suitable,
-        &SamplerOptions::default(),
+        &Protocol::default(),
     )
     .unwrap();
     if let Some(alt) = a.get(6) {

@@ -1,7 +1,8 @@
 //! Traces one expert episode: `cargo run --release --example trace -- Town06 1002 vehicle close`.
 
 use uavtrack_core::actors::TargetType;
-use uavtrack_core::episode::{EpisodeSpec, SamplerOptions};
+use uavtrack_core::episode::EpisodeSpec;
+use uavtrack_core::protocol::Protocol;
 use uavtrack_core::runner::BuiltinPolicy;
 use uavtrack_core::scoring::DistanceCategory;
 use uavtrack_core::world::{World, WorldConfig};
@@ -19,14 +20,8 @@ fn main() {
         _ => DistanceCategory::Far,
     };
     let policy = BuiltinPolicy::parse(a.get(5).map(String::as_str).unwrap_or("expert")).unwrap();
-    let spec = EpisodeSpec::sample(
-        &a[1],
-        a[2].parse().unwrap(),
-        tt,
-        d,
-        &SamplerOptions::default(),
-    )
-    .unwrap();
+    let spec =
+        EpisodeSpec::sample(&a[1], a[2].parse().unwrap(), tt, d, &Protocol::default()).unwrap();
     println!("{}", spec.to_json());
     let mut w = World::new(spec, WorldConfig::default()).unwrap();
     let every: u32 = std::env::var("EVERY")

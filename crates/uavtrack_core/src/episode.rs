@@ -3,27 +3,26 @@
 //!
 //! # Reading of the initial-pose table
 //! The paper's table "Spatial Configurations for Automated Data Collection" gives X / Y / Z
-//! ranges that cannot be metres from the target's centre (a vehicle "Near" start 1.75 m behind
-//! its centre is inside the car). We read them as **offsets in the target's heading frame,
-//! in units of [`POSE_TABLE_SCALE`] metres**, about the target's centre: X behind (negative),
-//! Y to the left, Z above the centre. The yaw perturbation places the UAV rear, right-rear or
-//! left-rear: the (X, Y) offset is turned about the target by the sampled angle. The UAV's yaw
-//! then faces the target. With a scale of 3.9 the farthest corner of every row lies inside its
-//! distance category (vehicle: 16.7 / 20.0 / 37.2 m against 25 / 35 / 40 m; pedestrian:
-//! 6.8 / 10.5 / 19.7 m against 10 / 15 / 20 m), which `tests` check over the whole table.
+//! ranges in metres behind, beside and above the target, and a yaw perturbation that places the
+//! UAV rear, right-rear or left-rear. How the ranges are measured is the protocol's
+//! [`StartReading`]: by default in plain metres from the target's bounding box (X behind its
+//! rear face, Y from its centre line, Z above its top), so that no "Near" start lies inside a
+//! car; the earlier reading took units of 3.9 m about the centre. The (X, Y) offset is then
+//! turned about the target by the sampled yaw, and the UAV faces the target.
 
 use crate::actors::{Actors, TargetType};
 use crate::error::{invalid, CoreError, Result};
 use crate::geometry::{CameraModel, Pose4, Vec3};
+use crate::protocol::{start_row, Distractors, Protocol, StartOrigin, StartReading, UAV_RADIUS_M};
 use crate::rng::Rng;
-use crate::scoring::{DistanceCategory, ScoringConfig};
+use crate::scoring::DistanceCategory;
 use crate::town::Town;
-use crate::uav::UavLimits;
 use crate::visibility::target_visibility;
 use serde::{Deserialize, Serialize};
 
-pub const SPEC_VERSION: u32 = 1;
-pub const POSE_TABLE_SCALE: f32 = 3.9;
+/// Version 2: the spec carries its [`Protocol`] (it replaced `scoring` and `lookalike_keep`).
+pub const SPEC_VERSION: u32 = 2;
+pub use crate::protocol::WEATHER_RANGES;
 
 /// Domain randomisation, as `carla.WeatherParameters` (the paper's ranges).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,19 +37,6 @@ pub struct Weather {
     pub sun_azimuth_angle: f32,
     pub sun_altitude_angle: f32,
 }
-
-/// (name, lo, hi) of each weather parameter.
-pub const WEATHER_RANGES: [(&str, f32, f32); 9] = [
-    ("cloudiness", 0.0, 35.0),
-    ("precipitation", 0.0, 40.0),
-    ("precipitation_deposits", 0.0, 30.0),
-    ("wind_intensity", 0.0, 10.0),
-    ("fog_density", 0.0, 30.0),
-    ("fog_distance", 100.0, 200.0),
-    ("wetness", 0.0, 10.0),
-    ("sun_azimuth_angle", 0.0, 360.0),
-    ("sun_altitude_angle", -5.0, 90.0),
-];
 
 impl Weather {
     pub fn values(&self) -> [f32; 9] {
@@ -131,65 +117,11 @@ pub struct InitialOffset {
     pub z: f32,
     pub side: StartSide,
     pub yaw_deg: f32,
-    pub scale: f32,
-}
-
-/// One row of the paper's table: (x, y, z) ranges and the three yaw ranges (rear, right-rear, left-rear).
-pub struct PoseRow {
-    pub x: (f32, f32),
-    pub y: (f32, f32),
-    pub z: (f32, f32),
-    pub yaw: [(f32, f32); 3],
-}
-
-/// The paper's table; its rows Near / Close / Far are our close / suitable / far.
-pub fn pose_row(target: TargetType, distance: DistanceCategory) -> PoseRow {
-    let vy = [(-10.0, 10.0), (-60.0, -10.0), (10.0, 60.0)];
-    let py = [(-8.0, 8.0), (-50.0, -8.0), (8.0, 50.0)];
-    use DistanceCategory::*;
-    match (target, distance) {
-        (TargetType::Vehicle, Close) => PoseRow {
-            x: (-2.5, -1.75),
-            y: (-3.0, 3.0),
-            z: (0.2, 1.5),
-            yaw: vy,
-        },
-        (TargetType::Vehicle, Suitable) => PoseRow {
-            x: (-4.0, -1.0),
-            y: (-2.0, 2.0),
-            z: (0.3, 2.5),
-            yaw: vy,
-        },
-        (TargetType::Vehicle, Far) => PoseRow {
-            x: (-8.0, -2.0),
-            y: (-1.5, 1.5),
-            z: (0.6, 5.0),
-            yaw: vy,
-        },
-        (TargetType::Pedestrian, Close) => PoseRow {
-            x: (-1.5, -0.5),
-            y: (-0.5, 0.5),
-            z: (0.1, 0.7),
-            yaw: py,
-        },
-        (TargetType::Pedestrian, Suitable) => PoseRow {
-            x: (-2.0, -0.8),
-            y: (-1.0, 1.0),
-            z: (0.2, 1.5),
-            yaw: py,
-        },
-        (TargetType::Pedestrian, Far) => PoseRow {
-            x: (-4.0, -1.6),
-            y: (-0.8, 0.8),
-            z: (0.4, 3.0),
-            yaw: py,
-        },
-    }
 }
 
 impl InitialOffset {
     pub fn sample(target: TargetType, distance: DistanceCategory, rng: &mut Rng) -> Self {
-        let row = pose_row(target, distance);
+        let row = start_row(target, distance);
         let side_idx = rng.below(3);
         let side = [StartSide::Rear, StartSide::RightRear, StartSide::LeftRear][side_idx];
         let (ylo, yhi) = row.yaw[side_idx];
@@ -199,20 +131,25 @@ impl InitialOffset {
             z: rng.range(row.z.0, row.z.1),
             side,
             yaw_deg: rng.range(ylo, yhi),
-            scale: POSE_TABLE_SCALE,
         }
     }
 
-    /// The offset from the target centre in metres, in a frame whose x is the target heading.
-    pub fn metres_in_target_frame(&self) -> Vec3 {
+    /// The offset from the target's centre in metres, in a frame whose x is the target's
+    /// heading, for a target of half extents `half` read as `reading` says.
+    pub fn metres_in_target_frame(&self, reading: &StartReading, half: Vec3) -> Vec3 {
+        let k = reading.scale;
+        let (x, y, z) = match reading.origin {
+            StartOrigin::Centre => (self.x * k, self.y * k, self.z * k),
+            // Behind the rear face (x <= 0 in the table), above the top.
+            StartOrigin::Box => (self.x * k - half.x, self.y * k, self.z * k + half.z),
+        };
         let (s, c) = self.yaw_deg.to_radians().sin_cos();
-        let (x, y) = (self.x * self.scale, self.y * self.scale);
-        Vec3::new(c * x - s * y, s * x + c * y, self.z * self.scale)
+        Vec3::new(c * x - s * y, s * x + c * y, z)
     }
 
-    /// The anchor pose for a target at `centre` heading `heading`: the offset point, facing the target.
-    pub fn anchor(&self, centre: Vec3, heading: f32) -> Pose4 {
-        let o = self.metres_in_target_frame();
+    /// The anchor pose for a target at `centre` heading `heading`: the offset point, facing it.
+    pub fn anchor(&self, reading: &StartReading, centre: Vec3, heading: f32, half: Vec3) -> Pose4 {
+        let o = self.metres_in_target_frame(reading, half);
         let frame = Pose4::new(centre.x, centre.y, centre.z, heading);
         let p = frame.body_to_world(o);
         let yaw = (centre.y - p.y).atan2(centre.x - p.x);
@@ -229,9 +166,6 @@ impl InitialOffset {
             if !v.is_finite() {
                 return Err(invalid(&format!("offset.{name}"), v, "a finite number"));
             }
-        }
-        if !(self.scale.is_finite() && self.scale > 0.0) {
-            return Err(invalid("offset.scale", self.scale, "a finite number > 0"));
         }
         Ok(())
     }
@@ -251,9 +185,8 @@ pub struct EpisodeSpec {
     pub instruction: String,
     pub offset: InitialOffset,
     pub weather: Weather,
-    pub scoring: ScoringConfig,
-    /// Probability that a distractor sharing the target's phrase keeps it.
-    pub lookalike_keep: f32,
+    /// How the episode was drawn and is scored.
+    pub protocol: Protocol,
 }
 
 /// The base instruction template of the paper.
@@ -264,57 +197,42 @@ pub fn base_instruction(phrase: &str, distance: DistanceCategory) -> String {
     )
 }
 
-/// Options of the sampler.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SamplerOptions {
-    /// Probability of a plain "vehicle" / "pedestrian" instruction.
-    pub generic_phrase: f32,
-    pub lookalike_keep: f32,
-    pub scoring: ScoringConfig,
-}
-
-impl Default for SamplerOptions {
-    fn default() -> Self {
-        Self {
-            generic_phrase: 0.1,
-            lookalike_keep: 0.15,
-            scoring: ScoringConfig::default(),
-        }
-    }
-}
-
-/// The actors of an episode as the world builds them (spawn, then look-alike pass).
-pub fn episode_actors(town: &Town, seed: u64, target: usize, keep: f32) -> Actors {
-    with_distinct_target(
+/// The actors of an episode as the world builds them (spawn, then the protocol's distractor pass).
+pub fn episode_actors(town: &Town, seed: u64, target: usize, protocol: &Protocol) -> Actors {
+    with_distractors(
         Actors::spawn(town, &mut Rng::stream(seed, "actors")),
         seed,
         target,
-        keep,
+        protocol,
     )
 }
 
-/// The look-alike pass of [`episode_actors`] on already spawned actors.
-fn with_distinct_target(mut actors: Actors, seed: u64, target: usize, keep: f32) -> Actors {
-    actors.make_target_distinct(target, keep, &mut Rng::stream(seed, "lookalikes"));
+/// The distractor pass of [`episode_actors`] on already spawned actors: look-alike suppression
+/// under [`Distractors::Distinct`], nothing under [`Distractors::Random`].
+fn with_distractors(mut actors: Actors, seed: u64, target: usize, protocol: &Protocol) -> Actors {
+    if protocol.distractors == Distractors::Distinct {
+        let mut rng = Rng::stream(seed, "lookalikes");
+        actors.make_target_distinct(target, protocol.lookalike_keep, &mut rng);
+    }
     actors
 }
 
 /// Whether a start pose is valid: free space around the UAV, above the minimum altitude,
-/// inside the distance category, target centre in view and at least half of it visible.
+/// within the category's upper bound, target centre in view and at least half of it visible.
 pub fn start_is_valid(
     town: &Town,
     actors: &Actors,
     target: usize,
     pose: &Pose4,
     d_max: f32,
+    min_altitude: f32,
 ) -> bool {
-    let limits = UavLimits::default();
     let p = pose.position();
     let t = &actors.list[target];
-    if p.z < limits.min_altitude || (p - t.pose.position()).length() > d_max {
+    if p.z < min_altitude || (p - t.pose.position()).length() > d_max {
         return false;
     }
-    let clearance = limits.radius + 0.5;
+    let clearance = UAV_RADIUS_M + 0.5;
     if town.scene.ball_overlaps(p, clearance)
         || actors.list.iter().any(|a| a.contains(p, clearance))
     {
@@ -337,9 +255,9 @@ impl EpisodeSpec {
         seed: u64,
         target_type: TargetType,
         distance: DistanceCategory,
-        options: &SamplerOptions,
+        protocol: &Protocol,
     ) -> Result<Self> {
-        Self::sample_for(town_name, seed, target_type, distance, options, None)
+        Self::sample_for(town_name, seed, target_type, distance, protocol, None)
     }
 
     /// [`Self::sample`], optionally for a given phrase: the target is then an actor of the
@@ -350,10 +268,10 @@ impl EpisodeSpec {
         seed: u64,
         target_type: TargetType,
         distance: DistanceCategory,
-        options: &SamplerOptions,
+        protocol: &Protocol,
         phrase: Option<&str>,
     ) -> Result<Self> {
-        options.scoring.validate()?;
+        protocol.validate()?;
         if let Some(p) = phrase {
             let known = crate::instructions::seen_phrases(target_type);
             if !known.iter().any(|k| k == p) {
@@ -384,30 +302,32 @@ impl EpisodeSpec {
                 why: "no actor of the episode has that phrase".into(),
             });
         }
-        // Shuffle, then prefer targets whose phrase nobody else shares.
+        // Shuffle; with look-alike suppression, prefer targets whose phrase nobody else shares.
         for i in (1..candidates.len()).rev() {
             candidates.swap(i, rng.below(i + 1));
         }
-        let phrase_count = |i: usize| {
-            base.list
-                .iter()
-                .filter(|a| a.attrs.phrase() == base.list[i].attrs.phrase())
-                .count()
-        };
-        candidates.sort_by_key(|&i| phrase_count(i) > 1);
+        if protocol.distractors == Distractors::Distinct {
+            let phrase_count = |i: usize| {
+                base.list
+                    .iter()
+                    .filter(|a| a.attrs.phrase() == base.list[i].attrs.phrase())
+                    .count()
+            };
+            candidates.sort_by_key(|&i| phrase_count(i) > 1);
+        }
         let d_max = distance.max_distance(target_type);
         // The draw is always made so that the random stream does not depend on the distance;
         // plain class names are never paired with the close distance (see `instructions`).
-        let generic = rng.chance(options.generic_phrase)
+        let generic = rng.chance(protocol.generic_phrase)
             && crate::instructions::pairs_with(target_type.as_str(), distance);
         for &target in candidates.iter().take(12) {
             // The spawn is the same for every candidate: reuse it rather than spawn again.
-            let actors = with_distinct_target(base.clone(), seed, target, options.lookalike_keep);
+            let actors = with_distractors(base.clone(), seed, target, protocol);
             let t = &actors.list[target];
             for _ in 0..30 {
                 let offset = InitialOffset::sample(target_type, distance, &mut rng);
-                let pose = offset.anchor(t.pose.position(), t.pose.yaw);
-                if !start_is_valid(&town, &actors, target, &pose, d_max) {
+                let pose = offset.anchor(&protocol.start, t.pose.position(), t.pose.yaw, t.half);
+                if !start_is_valid(&town, &actors, target, &pose, d_max, protocol.min_altitude) {
                     continue;
                 }
                 let phrase = match phrase {
@@ -426,8 +346,7 @@ impl EpisodeSpec {
                     phrase,
                     offset,
                     weather: Weather::sample(&mut Rng::stream(seed, "weather")),
-                    scoring: options.scoring,
-                    lookalike_keep: options.lookalike_keep,
+                    protocol: *protocol,
                 });
             }
         }
@@ -459,7 +378,7 @@ impl EpisodeSpec {
         crate::town::town_style(&self.town)?;
         self.offset.validate()?;
         self.weather.validate()?;
-        self.scoring.validate()?;
+        self.protocol.validate()?;
         let n = crate::actors::N_VEHICLES + crate::actors::N_PEDESTRIANS;
         if self.target >= n {
             return Err(invalid(
@@ -477,13 +396,6 @@ impl EpisodeSpec {
                 &format!("{want} (actor {} is a {want})", self.target),
             ));
         }
-        if !(0.0..=1.0).contains(&self.lookalike_keep) {
-            return Err(invalid(
-                "lookalike_keep",
-                self.lookalike_keep,
-                "a probability in [0, 1]",
-            ));
-        }
         Ok(())
     }
 }
@@ -493,17 +405,34 @@ mod tests {
     use super::*;
     use crate::town::ALL_TOWNS;
 
+    /// Every corner of every row, under both readings, for a 4.6 m car and a 1.8 m person:
+    /// inside its category, above the target, and outside the target's box.
     #[test]
     fn every_table_corner_is_inside_its_category() {
-        for tt in [TargetType::Vehicle, TargetType::Pedestrian] {
-            for d in DistanceCategory::ALL {
-                let row = pose_row(tt, d);
-                for x in [row.x.0, row.x.1] {
-                    for y in [row.y.0, row.y.1] {
-                        for z in [row.z.0, row.z.1] {
-                            let r = POSE_TABLE_SCALE * (x * x + y * y + z * z).sqrt();
-                            assert!(r <= d.max_distance(tt), "{tt:?} {d:?} corner at {r} m");
-                            assert!(POSE_TABLE_SCALE * z > 0.0);
+        let halves = [
+            (TargetType::Vehicle, Vec3::new(2.3, 0.9, 0.75)),
+            (TargetType::Pedestrian, Vec3::new(0.25, 0.25, 0.9)),
+        ];
+        for reading in [StartReading::METRES_FROM_BOX, StartReading::LEGACY] {
+            for (tt, half) in halves {
+                for d in DistanceCategory::ALL {
+                    let row = start_row(tt, d);
+                    for x in [row.x.0, row.x.1] {
+                        for y in [row.y.0, row.y.1] {
+                            for z in [row.z.0, row.z.1] {
+                                let o = InitialOffset {
+                                    x,
+                                    y,
+                                    z,
+                                    side: StartSide::Rear,
+                                    yaw_deg: 0.0,
+                                };
+                                let m = o.metres_in_target_frame(&reading, half);
+                                let r = m.length();
+                                assert!(r <= d.max_distance(tt), "{tt:?} {d:?} corner at {r} m");
+                                assert!(m.z > 0.0);
+                                assert!(m.x < -half.x, "{tt:?} {d:?} {reading:?} inside: {m:?}");
+                            }
                         }
                     }
                 }
@@ -513,23 +442,29 @@ mod tests {
 
     #[test]
     fn sampled_starts_are_valid_in_every_town() {
-        let opts = SamplerOptions::default();
+        let opts = Protocol::default();
         for (k, town) in ALL_TOWNS.iter().enumerate() {
             for tt in [TargetType::Vehicle, TargetType::Pedestrian] {
                 for d in DistanceCategory::ALL {
                     let seed = 100 + k as u64;
                     let spec = EpisodeSpec::sample(town, seed, tt, d, &opts).unwrap();
                     let t = Town::get(town).unwrap();
-                    let actors = episode_actors(&t, seed, spec.target, spec.lookalike_keep);
+                    let actors = episode_actors(&t, seed, spec.target, &spec.protocol);
                     let target = &actors.list[spec.target];
                     assert_eq!(target.attrs.kind.target_type(), tt);
-                    let pose = spec.offset.anchor(target.pose.position(), target.pose.yaw);
+                    let pose = spec.offset.anchor(
+                        &spec.protocol.start,
+                        target.pose.position(),
+                        target.pose.yaw,
+                        target.half,
+                    );
                     assert!(start_is_valid(
                         &t,
                         &actors,
                         spec.target,
                         &pose,
-                        d.max_distance(tt)
+                        d.max_distance(tt),
+                        spec.protocol.min_altitude
                     ));
                     assert!(spec.instruction.starts_with("Track the "));
                 }
@@ -544,7 +479,7 @@ mod tests {
             7,
             TargetType::Pedestrian,
             DistanceCategory::Far,
-            &SamplerOptions::default(),
+            &Protocol::default(),
         )
         .unwrap();
         let back = EpisodeSpec::from_json(&spec.to_json()).unwrap();
@@ -554,7 +489,7 @@ mod tests {
             7,
             TargetType::Pedestrian,
             DistanceCategory::Far,
-            &SamplerOptions::default(),
+            &Protocol::default(),
         )
         .unwrap();
         assert_eq!(spec, again);
@@ -582,7 +517,11 @@ mod tests {
     fn weather_in_the_papers_ranges() {
         let mut rng = Rng::new(5);
         for _ in 0..200 {
-            Weather::sample(&mut rng).validate().unwrap();
+            let w = Weather::sample(&mut rng);
+            w.validate().unwrap();
+            // The range's ends are the paper's, not only whatever the sampler drew from.
+            assert!((-5.0..=90.0).contains(&w.sun_altitude_angle));
+            assert!((100.0..=200.0).contains(&w.fog_distance));
         }
     }
 }

@@ -10,9 +10,17 @@
 use crate::actors::{Actor, TargetType};
 use crate::episode::EpisodeSpec;
 use crate::geometry::{wrap_angle, Pose4, Vec3};
+pub use crate::protocol::{
+    APF_MARGIN_PEDESTRIAN_M as MARGIN_PEDESTRIAN, APF_MARGIN_STATIC_M as MARGIN_STATIC,
+    APF_MARGIN_VEHICLE_M as MARGIN_VEHICLE, APF_MAX_REPULSION,
+};
+use crate::protocol::{
+    CHUNK_LEN, MAX_HORIZONTAL_STEP_M, MAX_VERTICAL_STEP_M, MAX_YAW_STEP_DEG,
+    PEDESTRIAN_HORIZONTAL_STEP_M, PERTURBATION_REGRESSION as REGRESSION,
+};
 use crate::rng::Rng;
 use crate::town::Town;
-use crate::world::{Chunk, WorldConfig, CHUNK_LEN};
+use crate::world::{Chunk, WorldConfig};
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -22,25 +30,23 @@ pub enum ExpertMode {
     Perturbed,
 }
 
-/// APF parameters (the paper's: repulsion capped at 1.5, margins per obstacle type).
-pub const APF_MAX_REPULSION: f32 = 1.5;
-pub const MARGIN_PEDESTRIAN: f32 = 0.35;
-pub const MARGIN_VEHICLE: f32 = 0.5;
-pub const MARGIN_STATIC: f32 = 0.15;
 /// Distance beyond the margin over which the repulsion fades in (metres).
 const APF_INFLUENCE: f32 = 1.5;
 /// Look-ahead (s) at which moving actors are also checked.
 const ACTOR_LOOKAHEAD: f32 = 0.6;
-const REGRESSION: f32 = 0.6;
 const TRACKING_GAIN: f32 = 0.5;
 
 /// Per-tick step sizes of the human demonstrations.
 fn quantum(target: TargetType) -> [f32; 3] {
     let horizontal = match target {
-        TargetType::Vehicle => 1.35,
-        TargetType::Pedestrian => 0.1,
+        TargetType::Vehicle => MAX_HORIZONTAL_STEP_M,
+        TargetType::Pedestrian => PEDESTRIAN_HORIZONTAL_STEP_M,
     };
-    [horizontal, 0.35, 3.5f32.to_radians()]
+    [
+        horizontal,
+        MAX_VERTICAL_STEP_M,
+        MAX_YAW_STEP_DEG.to_radians(),
+    ]
 }
 
 #[derive(Clone, Debug)]
@@ -100,12 +106,13 @@ impl Expert {
         let q = quantum(spec.target_type);
         let mut chunk = [[0.0f32; 4]; CHUNK_LEN];
         let mut p = *uav;
-        let mut prev_anchor = self.anchor(town, t.pose.position(), spec, limits.min_altitude);
+        let base = held_offset(spec, t.half);
+        let mut prev_anchor = self.anchor(town, t.pose.position(), base, limits.min_altitude);
         let mut residual = self.residual;
         for (i, out) in chunk.iter_mut().enumerate() {
             let time = (i + 1) as f32 * dt;
             let centre = t.pose.position() + t.velocity * time;
-            let anchor = self.anchor(town, centre, spec, limits.min_altitude);
+            let anchor = self.anchor(town, centre, base, limits.min_altitude);
             let regression = match mode {
                 ExpertMode::Expert => TRACKING_GAIN,
                 ExpertMode::Perturbed => REGRESSION,
@@ -156,17 +163,13 @@ impl Expert {
         chunk
     }
 
-    /// The anchor offset (metres, target heading frame) including the viewpoint shift.
-    fn offset(&self, spec: &EpisodeSpec) -> Vec3 {
-        spec.offset.metres_in_target_frame() + self.shift
-    }
-
-    /// The anchor for a target centre: the offset in the smoothed heading frame, kept where the
-    /// camera sees the target (no steeper than [`MAX_DEPRESSION_DEG`] below the horizon) and
-    /// pulled in along the line of sight where a building or tree would hide it.
-    fn anchor(&self, town: &Town, centre: Vec3, spec: &EpisodeSpec, min_altitude: f32) -> Vec3 {
+    /// The anchor for a target centre: the held offset plus the viewpoint shift in the smoothed
+    /// heading frame, kept where the camera sees the target (no steeper than
+    /// [`MAX_DEPRESSION_DEG`] below the horizon) and pulled in along the line of sight where a
+    /// building or tree would hide it.
+    fn anchor(&self, town: &Town, centre: Vec3, base: Vec3, min_altitude: f32) -> Vec3 {
         let frame = Pose4::new(centre.x, centre.y, centre.z, self.heading);
-        let mut a = frame.body_to_world(limit_depression(self.offset(spec)));
+        let mut a = frame.body_to_world(limit_depression(base + self.shift));
         a.z = a.z.max(min_altitude + 0.2);
         let ray = a - centre;
         let len = ray.length().max(1e-3);
@@ -176,6 +179,24 @@ impl Expert {
             a.z = a.z.max(min_altitude + 0.2);
         }
         a
+    }
+}
+
+/// The offset the expert holds (metres, target heading frame): the episode's start offset,
+/// moved along its direction into the protocol's tracking window where it lies outside (the
+/// banded windows of the strict protocol start beyond the start table's reach).
+fn held_offset(spec: &EpisodeSpec, half: Vec3) -> Vec3 {
+    let o = spec
+        .offset
+        .metres_in_target_frame(&spec.protocol.start, half);
+    let (lo, hi) = spec.protocol.window(spec.target_type, spec.distance);
+    let margin = (0.15 * (hi - lo)).min(2.0);
+    let r = o.length().max(1e-3);
+    let want = r.clamp(lo + margin, hi - margin);
+    if (want - r).abs() < 1e-6 {
+        o
+    } else {
+        o * (want / r)
     }
 }
 
@@ -210,8 +231,9 @@ impl Expert {
         limits: &crate::uav::UavLimits,
     ) -> Option<Vec3> {
         let t = &actors[target];
-        let base = spec.offset.metres_in_target_frame();
-        let d_max = spec.distance.max_distance(spec.target_type) * 0.9;
+        let base = held_offset(spec, t.half);
+        let (d_min, d_max) = spec.protocol.window(spec.target_type, spec.distance);
+        let d_max = d_max * 0.9;
         let frame = Pose4::new(t.pose.x, t.pose.y, t.pose.z, self.heading);
         let candidates = [
             self.shift,
@@ -234,6 +256,7 @@ impl Expert {
             let p = frame.body_to_world(o);
             if p.z < limits.min_altitude + 0.2
                 || o.length() > d_max
+                || o.length() < d_min
                 || town.scene.ball_overlaps(p, limits.radius + 0.5)
             {
                 return false;

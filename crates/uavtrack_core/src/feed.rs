@@ -9,7 +9,7 @@ use crate::render::{render_camera_into, solo_coverage, static_mesh, Frame, Rende
 use crate::town::Town;
 
 /// Frames in the policy's history.
-pub const HISTORY: usize = 4;
+pub use crate::protocol::HISTORY_FRAMES as HISTORY;
 
 #[derive(Clone, Debug)]
 pub struct CameraFeed {

@@ -130,14 +130,14 @@ pub struct CameraModel {
 impl Default for CameraModel {
     fn default() -> Self {
         Self {
-            width: 800,
-            height: 600,
-            hfov_deg: 135.0,
-            mount: [0.0, 0.0, -0.5],
-            pitch_deg: -15.0,
+            width: crate::protocol::CAMERA_WIDTH as u32,
+            height: crate::protocol::CAMERA_HEIGHT as u32,
+            hfov_deg: crate::protocol::CAMERA_HFOV_DEG,
+            mount: [0.0, 0.0, -crate::protocol::CAMERA_MOUNT_BELOW_M],
+            pitch_deg: crate::protocol::CAMERA_PITCH_DEG,
             yaw_deg: 0.0,
             roll_deg: 0.0,
-            policy_size: 224,
+            policy_size: crate::protocol::POLICY_FRAME as u32,
             near: 0.05,
         }
     }

@@ -88,7 +88,8 @@ pub fn seen_instructions() -> Vec<SeenInstruction> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::episode::{episode_actors, EpisodeSpec, SamplerOptions};
+    use crate::episode::{episode_actors, EpisodeSpec};
+    use crate::protocol::Protocol;
     use crate::town::Town;
     use crate::CoreError;
     use std::collections::HashSet;
@@ -112,9 +113,9 @@ mod tests {
             .into_iter()
             .map(|s| s.instruction)
             .collect();
-        let options = SamplerOptions {
+        let options = Protocol {
             generic_phrase: 0.5,
-            ..SamplerOptions::default()
+            ..Protocol::default()
         };
         for seed in 0..12 {
             for tt in [TargetType::Vehicle, TargetType::Pedestrian] {
@@ -128,7 +129,7 @@ mod tests {
 
     #[test]
     fn a_target_phrase_can_be_asked_for() {
-        let opts = SamplerOptions::default();
+        let opts = Protocol::default();
         let town = Town::get("Town05").unwrap();
         let (vehicle, suitable) = (TargetType::Vehicle, DistanceCategory::Suitable);
         let mut found = 0;
@@ -140,7 +141,7 @@ mod tests {
                         spec.instruction,
                         "Track the red bicycle at a suitable distance."
                     );
-                    let actors = episode_actors(&town, seed, spec.target, spec.lookalike_keep);
+                    let actors = episode_actors(&town, seed, spec.target, &spec.protocol);
                     assert_eq!(actors.list[spec.target].attrs.phrase(), "red bicycle");
                     found += 1;
                 }

@@ -2,7 +2,7 @@
 //! success at the horizon, and SR / ATF aggregated over episodes and groups.
 
 use crate::actors::TargetType;
-use crate::error::{invalid, Result};
+use crate::protocol::{CollisionRule, Protocol};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -34,50 +34,18 @@ impl DistanceCategory {
         }
     }
 
+    /// Position in [`Self::ALL`] (and in the protocol's per-category tables).
+    pub fn index(self) -> usize {
+        match self {
+            Self::Close => 0,
+            Self::Suitable => 1,
+            Self::Far => 2,
+        }
+    }
+
     /// The paper's upper bound of the category (3-D distance to the target centre, metres).
     pub fn max_distance(self, target: TargetType) -> f32 {
-        match (target, self) {
-            (TargetType::Vehicle, Self::Close) => 25.0,
-            (TargetType::Vehicle, Self::Suitable) => 35.0,
-            (TargetType::Vehicle, Self::Far) => 40.0,
-            (TargetType::Pedestrian, Self::Close) => 10.0,
-            (TargetType::Pedestrian, Self::Suitable) => 15.0,
-            (TargetType::Pedestrian, Self::Far) => 20.0,
-        }
-    }
-}
-
-/// Scoring parameters: tolerance (consecutive untracked steps that make a fatal failure),
-/// success horizon (steps), and the lower distance bound (the paper gives only maxima).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ScoringConfig {
-    pub tolerance: u32,
-    pub horizon: u32,
-    pub d_min: f32,
-}
-
-impl Default for ScoringConfig {
-    fn default() -> Self {
-        Self {
-            tolerance: 15,
-            horizon: 500,
-            d_min: 0.0,
-        }
-    }
-}
-
-impl ScoringConfig {
-    pub fn validate(&self) -> Result<()> {
-        if self.tolerance == 0 {
-            return Err(invalid("tolerance", self.tolerance, "an integer >= 1"));
-        }
-        if self.horizon == 0 {
-            return Err(invalid("horizon", self.horizon, "an integer >= 1"));
-        }
-        if !(self.d_min.is_finite() && self.d_min >= 0.0) {
-            return Err(invalid("d_min", self.d_min, "a finite distance >= 0 m"));
-        }
-        Ok(())
+        crate::protocol::max_distance(target, self)
     }
 }
 
@@ -117,27 +85,57 @@ pub struct StepScore {
     pub consecutive_misses: u32,
 }
 
+/// The rules one episode is scored by: its category's window and the protocol's limits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScoringRules {
+    pub tolerance: u32,
+    pub horizon: u32,
+    pub d_min: f32,
+    pub d_max: f32,
+    pub collisions: CollisionRule,
+}
+
+impl ScoringRules {
+    /// The rules of a category under a protocol.
+    pub fn of(protocol: &Protocol, target: TargetType, distance: DistanceCategory) -> Self {
+        let (d_min, d_max) = protocol.window(target, distance);
+        Self {
+            tolerance: protocol.tolerance,
+            horizon: protocol.horizon,
+            d_min,
+            d_max,
+            collisions: protocol.collisions,
+        }
+    }
+
+    /// Whether a distance lies in the window (both bounds inside).
+    pub fn in_range(&self, distance: f32) -> bool {
+        distance.is_finite() && distance >= self.d_min && distance <= self.d_max
+    }
+}
+
 /// Scores one episode step by step.
 #[derive(Clone, Debug)]
 pub struct EpisodeScorer {
-    pub config: ScoringConfig,
-    pub d_max: f32,
+    pub rules: ScoringRules,
     pub steps: u32,
     pub tracked_steps: u32,
     pub consecutive_misses: u32,
     pub invalid_controls: u32,
+    /// Steps in which the UAV touched something or an actor drove into it.
+    pub contact_steps: u32,
     pub termination: Termination,
 }
 
 impl EpisodeScorer {
-    pub fn new(config: ScoringConfig, d_max: f32) -> Self {
+    pub fn new(rules: ScoringRules) -> Self {
         Self {
-            config,
-            d_max,
+            rules,
             steps: 0,
             tracked_steps: 0,
             consecutive_misses: 0,
             invalid_controls: 0,
+            contact_steps: 0,
             termination: Termination::Running,
         }
     }
@@ -146,34 +144,33 @@ impl EpisodeScorer {
         self.termination != Termination::Running
     }
 
-    /// Records one step; a collision ends the episode at once.
+    /// Records one step. A step in contact is untracked; under [`CollisionRule::Fail`] it also
+    /// ends the episode.
     pub fn record(
         &mut self,
         valid_control: bool,
         in_fov: bool,
         visible_fraction: f32,
         distance: f32,
-        collided: bool,
+        contact: bool,
     ) -> StepScore {
         debug_assert!(!self.done());
         self.steps += 1;
-        let in_range =
-            distance.is_finite() && distance >= self.config.d_min && distance <= self.d_max;
-        let tracked = !collided && valid_control && in_fov && visible_fraction > 0.0 && in_range;
-        if !valid_control {
-            self.invalid_controls += 1;
-        }
+        let in_range = self.rules.in_range(distance);
+        let tracked = !contact && valid_control && in_fov && visible_fraction > 0.0 && in_range;
+        self.invalid_controls += u32::from(!valid_control);
+        self.contact_steps += u32::from(contact);
         if tracked {
             self.tracked_steps += 1;
             self.consecutive_misses = 0;
         } else {
             self.consecutive_misses += 1;
         }
-        if collided {
+        if contact && self.rules.collisions == CollisionRule::Fail {
             self.termination = Termination::Collision;
-        } else if self.consecutive_misses >= self.config.tolerance {
+        } else if self.consecutive_misses >= self.rules.tolerance {
             self.termination = Termination::Lost;
-        } else if self.steps >= self.config.horizon {
+        } else if self.steps >= self.rules.horizon {
             self.termination = Termination::Success;
         }
         StepScore {
@@ -200,7 +197,11 @@ pub struct EpisodeResult {
     pub tracked_steps: u32,
     pub success: bool,
     pub termination: Termination,
+    /// Whether the UAV was ever in contact with anything.
     pub collision: bool,
+    /// Steps in contact (each untracked).
+    #[serde(default)]
+    pub contact_steps: u32,
     pub invalid_controls: u32,
 }
 
@@ -246,8 +247,8 @@ pub fn aggregate_by<K: Ord>(
 mod tests {
     use super::*;
 
-    fn run(trace: &[bool], config: ScoringConfig) -> EpisodeScorer {
-        let mut s = EpisodeScorer::new(config, 25.0);
+    fn run(trace: &[bool], rules: ScoringRules) -> EpisodeScorer {
+        let mut s = EpisodeScorer::new(rules);
         for &tracked in trace {
             if s.done() {
                 break;
@@ -257,10 +258,13 @@ mod tests {
         s
     }
 
-    fn cfg(horizon: u32) -> ScoringConfig {
-        ScoringConfig {
+    fn cfg(horizon: u32) -> ScoringRules {
+        ScoringRules {
+            tolerance: 15,
             horizon,
-            ..Default::default()
+            d_min: 0.0,
+            d_max: 25.0,
+            collisions: CollisionRule::Fail,
         }
     }
 
@@ -310,7 +314,7 @@ mod tests {
 
     #[test]
     fn collision_ends_as_failure() {
-        let mut s = EpisodeScorer::new(cfg(100), 25.0);
+        let mut s = EpisodeScorer::new(cfg(100));
         s.record(true, true, 1.0, 10.0, false);
         let step = s.record(true, true, 1.0, 10.0, true);
         assert!(!step.tracked);
@@ -319,14 +323,30 @@ mod tests {
     }
 
     #[test]
+    fn contact_under_the_untracked_rule_only_costs_the_step() {
+        let rules = ScoringRules {
+            collisions: CollisionRule::Untracked,
+            ..cfg(100)
+        };
+        let mut s = EpisodeScorer::new(rules);
+        s.record(true, true, 1.0, 10.0, false);
+        assert!(!s.record(true, true, 1.0, 10.0, true).tracked);
+        assert!(!s.done());
+        assert!(s.record(true, true, 1.0, 10.0, false).tracked);
+        assert_eq!((s.tracked_steps, s.contact_steps), (2, 1));
+        // Fifteen steps in contact in a row are a fatal failure like any other misses.
+        for _ in 0..15 {
+            s.record(true, true, 1.0, 10.0, true);
+        }
+        assert_eq!(s.termination, Termination::Lost);
+    }
+
+    #[test]
     fn each_condition_is_needed() {
-        let mut s = EpisodeScorer::new(
-            ScoringConfig {
-                d_min: 2.0,
-                ..cfg(100)
-            },
-            25.0,
-        );
+        let mut s = EpisodeScorer::new(ScoringRules {
+            d_min: 2.0,
+            ..cfg(100)
+        });
         assert!(s.record(true, true, 0.2, 10.0, false).tracked);
         assert!(!s.record(false, true, 1.0, 10.0, false).tracked); // invalid control
         assert!(!s.record(true, false, 1.0, 10.0, false).tracked); // out of view
@@ -373,6 +393,7 @@ mod tests {
                 Termination::Lost
             },
             collision: false,
+            contact_steps: 0,
             invalid_controls: 0,
         };
         let rs = vec![
@@ -388,22 +409,5 @@ mod tests {
         let by = aggregate_by(&rs, |r| r.town.clone());
         assert!((by["A"].atf - 300.0).abs() < 1e-12);
         assert!((by["B"].sr - 0.5).abs() < 1e-12);
-        assert!(config_errors());
-    }
-
-    fn config_errors() -> bool {
-        ScoringConfig {
-            tolerance: 0,
-            ..Default::default()
-        }
-        .validate()
-        .is_err()
-            && ScoringConfig {
-                d_min: f32::NAN,
-                ..Default::default()
-            }
-            .validate()
-            .is_err()
-            && ScoringConfig::default().validate().is_ok()
     }
 }

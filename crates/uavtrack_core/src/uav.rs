@@ -3,6 +3,9 @@
 
 use crate::actors::Actor;
 use crate::geometry::{wrap_angle, Pose4, Vec3};
+use crate::protocol::{
+    MAX_HORIZONTAL_STEP_M, MAX_VERTICAL_STEP_M, MAX_YAW_STEP_DEG, MIN_ALTITUDE_M, UAV_RADIUS_M,
+};
 use crate::scene::{StaticKind, StaticScene};
 use rapier3d::math::{Pose, Rot3};
 use rapier3d::parry::query::{cast_shapes, ShapeCastOptions};
@@ -24,11 +27,11 @@ pub struct UavLimits {
 impl Default for UavLimits {
     fn default() -> Self {
         Self {
-            max_horizontal: 1.35,
-            max_vertical: 0.35,
-            max_yaw_deg: 3.5,
-            min_altitude: 0.8,
-            radius: 0.25,
+            max_horizontal: MAX_HORIZONTAL_STEP_M,
+            max_vertical: MAX_VERTICAL_STEP_M,
+            max_yaw_deg: MAX_YAW_STEP_DEG,
+            min_altitude: MIN_ALTITUDE_M,
+            radius: UAV_RADIUS_M,
         }
     }
 }
@@ -83,7 +86,7 @@ fn actor_kind(a: &Actor) -> CollisionKind {
 #[derive(Clone, Debug)]
 pub struct Uav {
     pub pose: Pose4,
-    /// `S_t = [vx, vy, vz, yaw_rate]` in the body frame over the last tick.
+    /// `[vx, vy, vz, yaw_rate]` in the body frame over the last tick.
     pub state: [f32; 4],
     pub collision: Option<CollisionKind>,
 }
@@ -94,6 +97,19 @@ impl Uav {
             pose,
             state: [0.0; 4],
             collision: None,
+        }
+    }
+
+    /// Moves the UAV out of every actor box it is inside (grown by `radius`): an actor that drove
+    /// into it pushes it aside, by the shortest way that leaves the static scene clear.
+    pub fn push_out_of_actors(&mut self, actors: &[Actor], radius: f32, scene: &StaticScene) {
+        for a in actors {
+            if a.contains(self.pose.position(), radius) {
+                let p = a.push_out(self.pose.position(), radius + 0.05, |q| {
+                    !scene.ball_overlaps(q, radius)
+                });
+                self.pose = Pose4::new(p.x, p.y, p.z, self.pose.yaw);
+            }
         }
     }
 

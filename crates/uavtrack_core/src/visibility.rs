@@ -6,6 +6,7 @@
 
 use crate::actors::Actor;
 use crate::geometry::{CameraModel, Pose4, Vec3};
+use crate::protocol::FovRule;
 use crate::scene::StaticScene;
 use rapier3d::math::{Pose, Rot3};
 use rapier3d::parry::query::{Ray, RayCast};
@@ -16,6 +17,8 @@ use serde::Serialize;
 pub struct Visibility {
     /// The target's centre is in front of the camera and inside the image.
     pub in_fov: bool,
+    /// All eight corners of the target's box are in front of the camera and inside the image.
+    pub box_in_fov: bool,
     /// Fraction of sample points inside the image.
     pub fov_fraction: f32,
     /// Fraction of sample points inside the image and not occluded.
@@ -25,8 +28,12 @@ pub struct Visibility {
 }
 
 impl Visibility {
-    pub fn fully_occluded(&self) -> bool {
-        self.visible_fraction <= 0.0
+    /// Whether the target counts as in the field of view under `rule`.
+    pub fn in_view(&self, rule: FovRule) -> bool {
+        match rule {
+            FovRule::Centre => self.in_fov,
+            FovRule::Box => self.box_in_fov,
+        }
     }
 }
 
@@ -84,8 +91,14 @@ pub fn target_visibility(
         visible += 1;
     }
     let n = points.len() as f32;
+    let box_in_fov = t.sample_points(1.0).iter().skip(1).all(|p| {
+        camera
+            .project_camera(cam.world_to_camera(*p))
+            .is_some_and(|px| camera.in_image(px))
+    });
     Visibility {
         in_fov: centre_in,
+        box_in_fov,
         fov_fraction: in_image as f32 / n,
         visible_fraction: visible as f32 / n,
         bbox: projected_bbox(camera, uav, t),

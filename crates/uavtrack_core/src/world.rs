@@ -7,19 +7,21 @@ use crate::error::{CoreError, Result};
 use crate::expert::{Expert, ExpertMode};
 use crate::feed::CameraFeed;
 use crate::geometry::{relative_pose, CameraModel, Pose4};
+use crate::geometry::{wrap_angle, Vec3};
+pub use crate::protocol::CHUNK_LEN;
+use crate::protocol::{CollisionRule, StateRule, CONTROL_HZ, TICKS_PER_STEP};
 use crate::render::{
     render_camera_into, render_topdown, static_mesh, topdown_markers, Frame, RenderOptions, Scene,
 };
 use crate::rng::Rng;
-use crate::scoring::{EpisodeResult, EpisodeScorer, StepScore, Termination};
+use crate::scoring::{EpisodeResult, EpisodeScorer, ScoringRules, StepScore, Termination};
 use crate::town::Town;
 use crate::uav::{CollisionKind, Uav, UavLimits};
 use crate::visibility::{target_visibility, Visibility};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// Steps in an action chunk (the policy contract).
-pub const CHUNK_LEN: usize = 25;
+/// One action chunk: `CHUNK_LEN` x `[dx, dy, dz, dyaw]`.
 pub type Chunk = [[f32; 4]; CHUNK_LEN];
 
 /// Actions beyond this magnitude (metres / radians) are not physical and count as invalid control.
@@ -41,8 +43,8 @@ pub struct WorldConfig {
 impl Default for WorldConfig {
     fn default() -> Self {
         Self {
-            control_hz: 25.0,
-            ticks_per_step: 5,
+            control_hz: CONTROL_HZ,
+            ticks_per_step: TICKS_PER_STEP,
             camera: CameraModel::default(),
             limits: UavLimits::default(),
             images: false,
@@ -79,7 +81,7 @@ impl WorldConfig {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct StepOutput {
     pub step: u32,
-    /// `S_t = [vx, vy, vz, yaw_rate]`, body frame.
+    /// `S_t = [vx, vy, vz, yaw_rate]`, body frame, as the protocol's [`StateRule`] measures it.
     pub state: [f32; 4],
     /// `P_t = [dx, dy, dz, dyaw]` of the target in the UAV body frame.
     pub target_pose: [f32; 4],
@@ -97,6 +99,19 @@ impl StepOutput {
     pub fn done(&self) -> bool {
         self.termination != Termination::Running
     }
+}
+
+/// `[vx, vy, vz, yaw_rate]` of the motion from `from` to `to` over `seconds`, in the body
+/// frame of `to` (the mean velocity over a control step).
+pub fn mean_body_velocity(from: &Pose4, to: &Pose4, seconds: f32) -> [f32; 4] {
+    let v: Vec3 = (to.position() - from.position()) / seconds;
+    let (s, c) = to.yaw.sin_cos();
+    [
+        c * v.x + s * v.y,
+        -s * v.x + c * v.y,
+        v.z,
+        wrap_angle(to.yaw - from.yaw) / seconds,
+    ]
 }
 
 /// Whether a chunk is a valid control: finite and physically bounded.
@@ -121,17 +136,23 @@ pub struct World {
 }
 
 impl World {
-    pub fn new(spec: EpisodeSpec, config: WorldConfig) -> Result<Self> {
+    pub fn new(spec: EpisodeSpec, mut config: WorldConfig) -> Result<Self> {
         spec.validate()?;
         config.validate()?;
+        config.limits.min_altitude = spec.protocol.min_altitude;
         let town = Town::get(&spec.town)?;
-        let actors = episode_actors(&town, spec.seed, spec.target, spec.lookalike_keep);
+        let actors = episode_actors(&town, spec.seed, spec.target, &spec.protocol);
         let target = &actors.list[spec.target];
-        let start = spec.offset.anchor(target.pose.position(), target.pose.yaw);
-        let d_max = spec.distance.max_distance(spec.target_type);
+        let start = spec.offset.anchor(
+            &spec.protocol.start,
+            target.pose.position(),
+            target.pose.yaw,
+            target.half,
+        );
+        let rules = ScoringRules::of(&spec.protocol, spec.target_type, spec.distance);
         let expert = Expert::new(spec.seed, target.pose.yaw);
         let mut world = Self {
-            scorer: EpisodeScorer::new(spec.scoring, d_max),
+            scorer: EpisodeScorer::new(rules),
             traffic: Rng::stream(spec.seed, "traffic"),
             uav: Uav::new(start),
             town,
@@ -153,14 +174,15 @@ impl World {
         // The start is scored as a preview (what a step here would see); it counts for nothing.
         let v = world.visibility();
         let distance = (world.uav.pose.position() - world.target().pose.position()).length();
-        let in_range = distance >= world.spec.scoring.d_min && distance <= d_max;
+        let in_range = rules.in_range(distance);
+        let in_fov = v.in_view(world.spec.protocol.fov);
         let preview = StepScore {
             valid_control: true,
-            in_fov: v.in_fov,
+            in_fov,
             visible_fraction: v.visible_fraction,
             distance,
             in_range,
-            tracked: v.in_fov && v.visible_fraction > 0.0 && in_range,
+            tracked: in_fov && v.visible_fraction > 0.0 && in_range,
             consecutive_misses: 0,
         };
         world.capture();
@@ -294,14 +316,18 @@ impl World {
         let valid = chunk_is_valid(chunk);
         let origin = self.uav.pose;
         let dt = self.config.dt();
+        // Contact is per step: under the untracked rule the episode goes on after one.
+        self.uav.collision = None;
+        let radius = self.config.limits.radius;
         for offset in chunk.iter().take(self.config.ticks_per_step) {
             self.actors.tick(&self.town, dt, &mut self.traffic);
-            if let Some(kind) = self
-                .uav
-                .hit_by_actor(&self.actors.list, self.config.limits.radius)
-            {
+            if let Some(kind) = self.uav.hit_by_actor(&self.actors.list, radius) {
                 self.uav.collision = Some(kind);
                 self.uav.state = [0.0; 4];
+                if self.spec.protocol.collisions == CollisionRule::Untracked {
+                    self.uav
+                        .push_out_of_actors(&self.actors.list, radius, &self.town.scene);
+                }
                 break;
             }
             let desired = if valid {
@@ -320,11 +346,18 @@ impl World {
                 break;
             }
         }
+        if self.spec.protocol.state == StateRule::ControlStep {
+            self.uav.state = mean_body_velocity(
+                &origin,
+                &self.uav.pose,
+                self.config.ticks_per_step as f32 * dt,
+            );
+        }
         let distance = (self.uav.pose.position() - self.target().pose.position()).length();
         let vis = self.visibility();
         let score = self.scorer.record(
             valid,
-            vis.in_fov,
+            vis.in_view(self.spec.protocol.fov),
             vis.visible_fraction,
             distance,
             self.uav.collision.is_some(),
@@ -361,7 +394,8 @@ impl World {
             tracked_steps: self.scorer.tracked_steps,
             success: self.scorer.termination == Termination::Success,
             termination: self.scorer.termination,
-            collision: self.uav.collision.is_some(),
+            collision: self.scorer.contact_steps > 0,
+            contact_steps: self.scorer.contact_steps,
             invalid_controls: self.scorer.invalid_controls,
         }
     }

@@ -1,14 +1,15 @@
 //! Closed-loop behaviour and determinism of whole episodes.
 
 use uavtrack_core::actors::TargetType;
-use uavtrack_core::episode::{EpisodeSpec, SamplerOptions};
+use uavtrack_core::episode::EpisodeSpec;
+use uavtrack_core::protocol::{CollisionRule, Protocol};
 use uavtrack_core::runner::{run_episode, run_episodes, BuiltinPolicy, VecWorld};
 use uavtrack_core::scoring::{aggregate, DistanceCategory, Termination};
 use uavtrack_core::world::{World, WorldConfig, CHUNK_LEN};
 
 fn specs(town: &str, n: u64, tt: TargetType, d: DistanceCategory) -> Vec<EpisodeSpec> {
     (0..n)
-        .map(|k| EpisodeSpec::sample(town, 500 + k, tt, d, &SamplerOptions::default()).unwrap())
+        .map(|k| EpisodeSpec::sample(town, 500 + k, tt, d, &Protocol::default()).unwrap())
         .collect()
 }
 
@@ -45,7 +46,7 @@ fn same_spec_same_trajectory_bit_for_bit() {
         42,
         TargetType::Pedestrian,
         DistanceCategory::Close,
-        &SamplerOptions::default(),
+        &Protocol::default(),
     )
     .unwrap();
     let trace = |spec: &EpisodeSpec| {
@@ -74,7 +75,7 @@ fn same_spec_same_trajectory_bit_for_bit() {
         43,
         TargetType::Pedestrian,
         DistanceCategory::Close,
-        &SamplerOptions::default(),
+        &Protocol::default(),
     )
     .unwrap();
     assert_ne!(trace(&spec), trace(&other));
@@ -109,7 +110,7 @@ fn invalid_control_holds_the_pose_and_goes_on() {
         3,
         TargetType::Vehicle,
         DistanceCategory::Close,
-        &SamplerOptions::default(),
+        &Protocol::default(),
     )
     .unwrap();
     let mut w = World::new(spec, WorldConfig::default()).unwrap();
@@ -128,20 +129,20 @@ fn invalid_control_holds_the_pose_and_goes_on() {
     assert!(w.step(&[[0.0; 4]; 3]).is_err());
 }
 
-#[test]
-fn a_collision_ends_the_episode() {
-    // Fly sideways at full speed into the buildings beside the street; losing the target must
-    // not end the episode first.
+/// An episode in which the UAV flies sideways at full speed into the buildings beside the
+/// street, under a collision rule, with the tolerance given.
+fn fly_into_a_building(rule: CollisionRule, tolerance: u32) -> (World, [[f32; 4]; CHUNK_LEN]) {
     let mut spec = EpisodeSpec::sample(
         "Town10HD",
         8,
         TargetType::Vehicle,
         DistanceCategory::Close,
-        &SamplerOptions::default(),
+        &Protocol::default(),
     )
     .unwrap();
-    spec.scoring.tolerance = 1000;
-    spec.scoring.horizon = 1000;
+    spec.protocol.collisions = rule;
+    spec.protocol.tolerance = tolerance;
+    spec.protocol.horizon = 1000;
     let mut w = World::new(spec, WorldConfig::default()).unwrap();
     let p = w.uav.pose;
     let nearest = w
@@ -169,6 +170,13 @@ fn a_collision_ends_the_episode() {
         let s = 1.3 * (i + 1) as f32;
         *c = [dir.x * s, dir.y * s, 0.0, 0.0];
     }
+    (w, chunk)
+}
+
+#[test]
+fn a_collision_ends_the_episode_under_the_fail_rule() {
+    // Losing the target must not end the episode first.
+    let (mut w, chunk) = fly_into_a_building(CollisionRule::Fail, 1000);
     let mut steps = 0;
     while !w.done() && steps < 200 {
         w.step(&chunk).unwrap();
@@ -181,4 +189,21 @@ fn a_collision_ends_the_episode() {
         w.step(&chunk).is_err(),
         "stepping a finished episode is an error"
     );
+}
+
+#[test]
+fn steps_in_contact_are_untracked_under_the_untracked_rule() {
+    let (mut w, chunk) = fly_into_a_building(CollisionRule::Untracked, 15);
+    let start = w.uav.pose;
+    while !w.done() {
+        w.step(&chunk).unwrap();
+    }
+    let r = w.result();
+    // Pressing against the wall is a run of untracked steps: a fatal failure, not a collision.
+    assert_eq!(r.termination, Termination::Lost, "{r:?}");
+    assert!(r.collision && r.contact_steps >= 1 && r.contact_steps <= r.steps);
+    assert!(r.tracked_steps + r.contact_steps <= r.steps);
+    // The UAV stopped at the wall: it is still outside every building.
+    let p = w.uav.pose.position();
+    assert!(!w.town.scene.ball_overlaps(p, 0.2), "{start:?} -> {p:?}");
 }

@@ -8,10 +8,11 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use serde_json::{json, Value};
 use uavtrack_core::actors::TargetType;
-use uavtrack_core::episode::{EpisodeSpec, SamplerOptions};
+use uavtrack_core::episode::EpisodeSpec;
 use uavtrack_core::geometry::{CameraModel, Pose4, Vec3};
+use uavtrack_core::protocol::Protocol;
 use uavtrack_core::runner::{run_episodes, BuiltinPolicy};
-use uavtrack_core::scoring::{aggregate_by, DistanceCategory, EpisodeResult, ScoringConfig};
+use uavtrack_core::scoring::{aggregate_by, DistanceCategory, EpisodeResult};
 use uavtrack_core::{CoreError, Result};
 
 fn parse_target(s: &str) -> Result<TargetType> {
@@ -39,53 +40,29 @@ fn parse_distance(s: &str) -> Result<DistanceCategory> {
     }
 }
 
-/// Samples an episode spec; returns it as JSON.
+/// Samples an episode spec under a protocol (JSON; the default preset if None); returns it as JSON.
 #[pyfunction]
-#[pyo3(signature = (town, seed, target_type, distance, *, generic_phrase = 0.1, lookalike_keep = 0.15, horizon = 500, tolerance = 15, d_min = 0.0, phrase = None))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (town, seed, target_type, distance, *, protocol = None, phrase = None))]
 pub fn sample_spec(
     py: Python<'_>,
     town: &str,
     seed: u64,
     target_type: &str,
     distance: &str,
-    generic_phrase: f32,
-    lookalike_keep: f32,
-    horizon: u32,
-    tolerance: u32,
-    d_min: f32,
+    protocol: Option<&str>,
     phrase: Option<&str>,
 ) -> PyResult<String> {
     enter_core(py, || {
-        if !(0.0..=1.0).contains(&generic_phrase) {
-            return Err(CoreError::InvalidParameter {
-                name: "generic_phrase".into(),
-                got: generic_phrase.to_string(),
-                expected: "a probability in [0, 1]".into(),
-            });
-        }
-        if !(0.0..=1.0).contains(&lookalike_keep) {
-            return Err(CoreError::InvalidParameter {
-                name: "lookalike_keep".into(),
-                got: lookalike_keep.to_string(),
-                expected: "a probability in [0, 1]".into(),
-            });
-        }
-        let options = SamplerOptions {
-            generic_phrase,
-            lookalike_keep,
-            scoring: ScoringConfig {
-                tolerance,
-                horizon,
-                d_min,
-            },
+        let protocol = match protocol {
+            Some(text) => Protocol::from_json(text)?,
+            None => Protocol::default(),
         };
         EpisodeSpec::sample_for(
             town,
             seed,
             parse_target(target_type)?,
             parse_distance(distance)?,
-            &options,
+            &protocol,
             phrase,
         )
         .map(|s| s.to_json())

@@ -5,6 +5,8 @@ mod convert;
 mod episodes;
 mod errors;
 mod gil;
+mod protocol;
+mod suite;
 mod town;
 mod vec_world;
 mod world;
@@ -20,7 +22,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ALL_TOWNS", uavtrack_core::town::ALL_TOWNS.to_vec())?;
     m.add("SEEN_TOWNS", uavtrack_core::town::SEEN_TOWNS.to_vec())?;
     m.add("UNSEEN_TOWNS", uavtrack_core::town::UNSEEN_TOWNS.to_vec())?;
-    m.add("POSE_TABLE_SCALE", uavtrack_core::episode::POSE_TABLE_SCALE)?;
     m.add_class::<town::PyTown>()?;
     m.add_class::<world::PyWorld>()?;
     m.add_class::<vec_world::PyVecWorld>()?;
@@ -33,5 +34,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(episodes::camera_model, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::relative_pose, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::benchmark_render, m)?)?;
+    m.add_function(wrap_pyfunction!(protocol::protocol_preset, m)?)?;
+    m.add_function(wrap_pyfunction!(protocol::validate_protocol, m)?)?;
+    m.add_function(wrap_pyfunction!(protocol::protocol_constants, m)?)?;
+    m.add_function(wrap_pyfunction!(suite::build_suite, m)?)?;
     Ok(())
 }

@@ -17,8 +17,7 @@ use rapier3d::math::{Pose, Rot3};
 use rapier3d::prelude::{RigidBodyBuilder, RigidBodyHandle, RigidBodySet};
 use serde::{Deserialize, Serialize};
 
-pub const N_VEHICLES: usize = 30;
-pub const N_PEDESTRIANS: usize = 20;
+pub use crate::protocol::{N_PEDESTRIANS, N_VEHICLES};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "lowercase")]
@@ -249,6 +248,29 @@ impl Actor {
         b.x.abs() <= self.half.x + margin
             && b.y.abs() <= self.half.y + margin
             && b.z.abs() <= self.half.z + margin
+    }
+
+    /// The nearest point to `p` outside the box grown by `margin`, leaving through a side, the
+    /// front, the back or the top (never the ground), among those that `free` accepts; over the
+    /// top if none is.
+    pub fn push_out(&self, p: Vec3, margin: f32, free: impl Fn(Vec3) -> bool) -> Vec3 {
+        let b = self.pose.world_to_body(p);
+        let h = self.half + Vec3::splat(margin);
+        let exits = [
+            (h.x - b.x, Vec3::new(h.x, b.y, b.z)),
+            (h.x + b.x, Vec3::new(-h.x, b.y, b.z)),
+            (h.y - b.y, Vec3::new(b.x, h.y, b.z)),
+            (h.y + b.y, Vec3::new(b.x, -h.y, b.z)),
+            (h.z - b.z, Vec3::new(b.x, b.y, h.z)),
+        ];
+        let mut order: Vec<_> = exits.iter().collect();
+        order.sort_by(|a, c| a.0.total_cmp(&c.0));
+        let top = self.pose.body_to_world(exits[4].1);
+        order
+            .into_iter()
+            .map(|(_, q)| self.pose.body_to_world(*q))
+            .find(|q| free(*q))
+            .unwrap_or(top)
     }
 
     /// The 8 corners of the box scaled by `shrink` (1.0 = the box itself) and its centre.
