@@ -9,6 +9,7 @@ pub mod expert;
 pub mod feed;
 pub mod geometry;
 pub mod instructions;
+pub mod intervals;
 pub mod render;
 pub mod rng;
 pub mod runner;

@@ -3,6 +3,7 @@
 
 use crate::actors::TargetType;
 use crate::error::{invalid, Result};
+use crate::intervals::{atf_interval, sr_interval};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -204,30 +205,88 @@ pub struct EpisodeResult {
     pub invalid_controls: u32,
 }
 
-/// SR and ATF of a set of episodes.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+/// What aggregation needs of one episode.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Outcome {
+    pub success: bool,
+    pub collision: bool,
+    pub tracked_steps: u32,
+}
+
+impl From<&EpisodeResult> for Outcome {
+    fn from(r: &EpisodeResult) -> Self {
+        Self {
+            success: r.success,
+            collision: r.collision,
+            tracked_steps: r.tracked_steps,
+        }
+    }
+}
+
+/// SR and ATF of a set of episodes, each with its 95% interval (see [`crate::intervals`]).
+///
+/// No episodes give zeros throughout, with `sr_ci` [0, 1] (nothing is known) and `atf_ci`
+/// [0, 0]; one episode gives the Wilson interval of 0/1 or 1/1 and the zero-width ATF interval
+/// at its tracked steps. Nothing is ever NaN.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Aggregate {
     pub episodes: u32,
     pub successes: u32,
     pub collisions: u32,
+    /// Success rate, a fraction.
     pub sr: f64,
+    /// Wilson score interval of `sr` (fractions).
+    pub sr_ci: [f64; 2],
+    /// Average tracked frames.
     pub atf: f64,
+    /// Percentile bootstrap interval of `atf` (frames).
+    pub atf_ci: [f64; 2],
+}
+
+/// Aggregates episode outcomes.
+pub fn aggregate_outcomes(outcomes: impl IntoIterator<Item = Outcome>) -> Aggregate {
+    let (mut episodes, mut successes, mut collisions) = (0u32, 0u32, 0u32);
+    let mut tracked = Vec::new();
+    for o in outcomes {
+        episodes += 1;
+        successes += u32::from(o.success);
+        collisions += u32::from(o.collision);
+        tracked.push(o.tracked_steps);
+    }
+    let (sr, atf) = if episodes > 0 {
+        let total: u64 = tracked.iter().map(|&t| u64::from(t)).sum();
+        let n = f64::from(episodes);
+        (f64::from(successes) / n, total as f64 / n)
+    } else {
+        (0.0, 0.0)
+    };
+    Aggregate {
+        episodes,
+        successes,
+        collisions,
+        sr,
+        sr_ci: sr_interval(successes, episodes),
+        atf,
+        atf_ci: atf_interval(&tracked),
+    }
 }
 
 pub fn aggregate<'a>(results: impl IntoIterator<Item = &'a EpisodeResult>) -> Aggregate {
-    let mut a = Aggregate::default();
-    let mut tracked = 0u64;
-    for r in results {
-        a.episodes += 1;
-        a.successes += u32::from(r.success);
-        a.collisions += u32::from(r.collision);
-        tracked += u64::from(r.tracked_steps);
+    aggregate_outcomes(results.into_iter().map(Outcome::from))
+}
+
+/// Aggregates of (group key, outcome) pairs, one per key.
+pub fn aggregate_keyed<K: Ord>(
+    items: impl IntoIterator<Item = (K, Outcome)>,
+) -> BTreeMap<K, Aggregate> {
+    let mut groups: BTreeMap<K, Vec<Outcome>> = BTreeMap::new();
+    for (k, o) in items {
+        groups.entry(k).or_default().push(o);
     }
-    if a.episodes > 0 {
-        a.sr = f64::from(a.successes) / f64::from(a.episodes);
-        a.atf = tracked as f64 / f64::from(a.episodes);
-    }
-    a
+    groups
+        .into_iter()
+        .map(|(k, v)| (k, aggregate_outcomes(v)))
+        .collect()
 }
 
 /// Aggregates grouped by a key (town, target type, distance category, or any combination).
@@ -235,11 +294,7 @@ pub fn aggregate_by<K: Ord>(
     results: &[EpisodeResult],
     key: impl Fn(&EpisodeResult) -> K,
 ) -> BTreeMap<K, Aggregate> {
-    let mut groups: BTreeMap<K, Vec<&EpisodeResult>> = BTreeMap::new();
-    for r in results {
-        groups.entry(key(r)).or_default().push(r);
-    }
-    groups.into_iter().map(|(k, v)| (k, aggregate(v))).collect()
+    aggregate_keyed(results.iter().map(|r| (key(r), Outcome::from(r))))
 }
 
 #[cfg(test)]
@@ -385,10 +440,50 @@ mod tests {
         assert_eq!(all.episodes, 4);
         assert!((all.sr - 0.5).abs() < 1e-12);
         assert!((all.atf - 225.0).abs() < 1e-12);
+        assert_eq!(all.sr_ci, sr_interval(2, 4));
+        assert_eq!(all.atf_ci, atf_interval(&[500, 100, 300, 0]));
         let by = aggregate_by(&rs, |r| r.town.clone());
         assert!((by["A"].atf - 300.0).abs() < 1e-12);
         assert!((by["B"].sr - 0.5).abs() < 1e-12);
+        assert!(by["A"].atf_ci[0] >= 100.0 && by["A"].atf_ci[1] <= 500.0);
         assert!(config_errors());
+    }
+
+    #[test]
+    fn aggregates_of_one_and_of_no_episode_have_finite_intervals() {
+        let one = aggregate_outcomes([Outcome {
+            success: true,
+            collision: false,
+            tracked_steps: 500,
+        }]);
+        assert_eq!((one.episodes, one.sr, one.atf), (1, 1.0, 500.0));
+        assert!((one.sr_ci[0] - 0.206_549).abs() < 1e-5 && one.sr_ci[1] == 1.0);
+        assert_eq!(one.atf_ci, [500.0, 500.0]);
+        let none = aggregate_outcomes([]);
+        assert_eq!((none.episodes, none.sr, none.atf), (0, 0.0, 0.0));
+        assert_eq!((none.sr_ci, none.atf_ci), ([0.0, 1.0], [0.0, 0.0]));
+        let json = serde_json::to_string(&one).unwrap();
+        assert!(json.contains("\"sr_ci\":[0.2065") && json.contains("\"atf_ci\":[500.0,500.0]"));
+    }
+
+    #[test]
+    fn keyed_aggregation_groups_by_key() {
+        let o = |success, tracked_steps| Outcome {
+            success,
+            collision: false,
+            tracked_steps,
+        };
+        let by = aggregate_keyed([
+            ("b", o(true, 500)),
+            ("a", o(false, 10)),
+            ("b", o(false, 20)),
+        ]);
+        assert_eq!(by.keys().copied().collect::<Vec<_>>(), ["a", "b"]);
+        assert_eq!(
+            (by["b"].episodes, by["b"].successes, by["b"].atf),
+            (2, 1, 260.0)
+        );
+        assert_eq!(by["a"].sr_ci, sr_interval(0, 1));
     }
 
     fn config_errors() -> bool {
