@@ -10,8 +10,11 @@ use serde_json::{json, Value};
 use uavtrack_core::actors::TargetType;
 use uavtrack_core::episode::{EpisodeSpec, SamplerOptions};
 use uavtrack_core::geometry::{CameraModel, Pose4, Vec3};
+use uavtrack_core::intervals::INTERVAL_METHOD;
 use uavtrack_core::runner::{run_episodes, BuiltinPolicy};
-use uavtrack_core::scoring::{aggregate_by, DistanceCategory, EpisodeResult, ScoringConfig};
+use uavtrack_core::scoring::{
+    aggregate_by, aggregate_keyed, DistanceCategory, EpisodeResult, Outcome, ScoringConfig,
+};
 use uavtrack_core::{CoreError, Result};
 
 fn parse_target(s: &str) -> Result<TargetType> {
@@ -148,7 +151,8 @@ fn group_json<K: Ord + std::fmt::Display>(
     Value::Object(map)
 }
 
-/// SR / ATF over episode results (JSON lines), overall and per town, target type, distance and cell.
+/// SR / ATF with 95% intervals over episode results (JSON lines), overall and per town, target
+/// type, distance and cell, and how the intervals were made (`intervals`).
 #[pyfunction]
 pub fn summarize(py: Python<'_>, result_jsons: Vec<String>) -> PyResult<String> {
     let results: Vec<EpisodeResult> = result_jsons
@@ -166,8 +170,43 @@ pub fn summarize(py: Python<'_>, result_jsons: Vec<String>) -> PyResult<String> 
         "by_distance": group_json(&results, |r| r.distance.as_str()),
         "by_cell": group_json(&results, |r| format!("{}/{}", r.target_type.as_str(), r.distance.as_str())),
         "by_town_cell": group_json(&results, |r| format!("{}/{}/{}", r.town, r.target_type.as_str(), r.distance.as_str())),
+        "intervals": INTERVAL_METHOD,
     });
     Ok(out.to_string())
+}
+
+/// SR / ATF with 95% intervals per group: episode `i` (its success, tracked steps and collision)
+/// belongs to group `keys[i]`. Returns `{key: aggregate}` as JSON.
+#[pyfunction]
+pub fn aggregate_groups(
+    py: Python<'_>,
+    keys: Vec<String>,
+    successes: Vec<bool>,
+    tracked_steps: Vec<u32>,
+    collisions: Vec<bool>,
+) -> PyResult<String> {
+    enter_core(py, || {
+        let n = keys.len();
+        for (name, len) in [
+            ("successes", successes.len()),
+            ("tracked_steps", tracked_steps.len()),
+            ("collisions", collisions.len()),
+        ] {
+            if len != n {
+                return Err(CoreError::InvalidParameter {
+                    name: name.into(),
+                    got: format!("{len} values"),
+                    expected: format!("one per key ({n})"),
+                });
+            }
+        }
+        let outcomes = (0..n).map(|i| Outcome {
+            success: successes[i],
+            collision: collisions[i],
+            tracked_steps: tracked_steps[i],
+        });
+        Ok(json!(aggregate_keyed(keys.into_iter().zip(outcomes))).to_string())
+    })
 }
 
 fn pose_of(p: [f32; 4]) -> Pose4 {

@@ -29,6 +29,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(episodes::seen_instructions, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::run_builtin, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::summarize, m)?)?;
+    m.add_function(wrap_pyfunction!(episodes::aggregate_groups, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::project_points, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::camera_model, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::relative_pose, m)?)?;
