@@ -250,6 +250,7 @@ def test_prompt_sensitivity_normalises_within_each_town():
             "target_type": target,
             "tracked_steps": tracked,
             "success": success,
+            "collision": False,
         }
 
     episodes = [

@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import InvalidParameterError
 from .prompts import GROUPS
-from .scoring import summarize
+from .scoring import aggregate_groups, summarize
 from .specs import TARGET_TYPES
 from .tables import (
     Table,
@@ -114,17 +114,6 @@ def latency_summary(timings: Iterable[dict[str, Any]]) -> dict[str, Any] | None:
     return out
 
 
-def _group_stats(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    n = len(episodes)
-    successes = sum(bool(e["success"]) for e in episodes)
-    return {
-        "episodes": n,
-        "successes": successes,
-        "sr": successes / n if n else 0.0,
-        "atf": sum(e["tracked_steps"] for e in episodes) / n if n else 0.0,
-    }
-
-
 def prompt_sensitivity(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The paper's intra-map normalisation over the zero-shot substitution groups.
 
@@ -133,6 +122,7 @@ def prompt_sensitivity(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     missing a group, or whose lowest value is 0, cannot be normalised and is skipped.
     """
     towns = sorted({e["town"] for e in episodes})
+    stats = aggregate_groups(episodes, lambda e: f"{e['town']}/{e['target_type']}/{e['group']}")
     out: dict[str, Any] = {}
     for t in TARGET_TYPES:
         out[t] = {}
@@ -140,15 +130,7 @@ def prompt_sensitivity(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
             ratios: dict[str, list[float]] = {g: [] for g in GROUPS}
             used = []
             for town in towns:
-                vals = {}
-                for g in GROUPS:
-                    sel = [
-                        e
-                        for e in episodes
-                        if e["town"] == town and e["target_type"] == t and e["group"] == g
-                    ]
-                    if sel:
-                        vals[g] = _group_stats(sel)[metric]
+                vals = {g: stats[k][metric] for g in GROUPS if (k := f"{town}/{t}/{g}") in stats}
                 if len(vals) < len(GROUPS) or min(vals.values()) <= 0:
                     continue
                 low = min(vals.values())
@@ -165,19 +147,23 @@ def prompt_sensitivity(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def build_summary(
     run: dict[str, Any], episodes: Sequence[dict[str, Any]], timings: Sequence[dict[str, Any]]
 ) -> dict[str, Any]:
-    """The run's summary: SR / ATF overall, per cell, town and town x cell; latency; groups."""
+    """The run's summary: SR / ATF overall, per cell, town and town x cell; latency; groups.
+
+    Every aggregate carries its 95% intervals (``sr_ci``, ``atf_ci``; see
+    :func:`uavtrack.summarize`), the zero-shot groups' included.
+    """
     summary: dict[str, Any] = {"policy": run["policy"], "suite": run["suite"], "run": run}
     summary |= summarize(episodes) if episodes else {"overall": {}, "by_cell": {}, "by_town": {}}
-    towns = sorted({e["town"] for e in episodes})
-    summary["by_town_cell"] = {
-        town: summarize([e for e in episodes if e["town"] == town])["by_cell"] for town in towns
-    }
+    # The core keys town x cell as "town/target/distance"; the tables want {town: {cell: ...}}.
+    by_town_cell: dict[str, dict[str, Any]] = {}
+    for key, agg in summary.get("by_town_cell", {}).items():
+        town, target, distance = key.rsplit("/", 2)
+        by_town_cell.setdefault(town, {})[f"{target}/{distance}"] = agg
+    summary["by_town_cell"] = by_town_cell
     if run["suite"] == "zero-shot":
+        groups = aggregate_groups(episodes, lambda e: f"{e['group']}/{e['target_type']}")
         summary["by_group"] = {
-            f"{g}/{t}": _group_stats(sel)
-            for g in GROUPS
-            for t in TARGET_TYPES
-            if (sel := [e for e in episodes if e["group"] == g and e["target_type"] == t])
+            k: groups[k] for g in GROUPS for t in TARGET_TYPES if (k := f"{g}/{t}") in groups
         }
         summary["prompt_sensitivity"] = prompt_sensitivity(episodes)
     summary["latency"] = latency_summary(timings)

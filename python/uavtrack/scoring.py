@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from . import _core
@@ -34,6 +34,31 @@ def run_builtin(
 def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """SR and ATF overall and per town, target type, distance and (target, distance) cell.
 
-    Each group is ``{"episodes", "successes", "collisions", "sr", "atf"}``; SR is a fraction.
+    Each group is ``{"episodes", "successes", "collisions", "sr", "sr_ci", "atf", "atf_ci"}``;
+    SR and its interval are fractions. ``sr_ci`` is the 95% Wilson score interval, ``atf_ci``
+    the 95% percentile bootstrap interval of the mean (2,000 resamples, fixed seed, so the same
+    episodes always give the same interval); ``intervals`` describes both.
     """
     return json.loads(_core.summarize([json.dumps(r) for r in results]))
+
+
+def aggregate_groups(
+    episodes: Sequence[dict[str, Any]], key: Callable[[dict[str, Any]], str]
+) -> dict[str, dict[str, Any]]:
+    """SR and ATF with their 95% intervals per group of episodes, as :func:`summarize` gives them.
+
+    Args:
+        episodes: Dicts with at least ``success``, ``tracked_steps`` and ``collision``.
+        key: The group of an episode.
+
+    Returns:
+        ``{group: aggregate}`` in sorted group order, one entry per group that has episodes.
+    """
+    return json.loads(
+        _core.aggregate_groups(
+            [key(e) for e in episodes],
+            [bool(e["success"]) for e in episodes],
+            [int(e["tracked_steps"]) for e in episodes],
+            [bool(e["collision"]) for e in episodes],
+        )
+    )
