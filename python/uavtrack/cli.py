@@ -130,6 +130,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _interval(ci: list[float] | None, scale: float = 1.0) -> str:
+    """`` [lo, hi]`` of an interval for a one-line summary; empty without one."""
+    return "" if ci is None else f" [{scale * ci[0]:.1f}, {scale * ci[1]:.1f}]"
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluates a policy on a suite and prints the paper's tables."""
     from .harness import evaluate
@@ -156,9 +161,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     )
     s = results.summary
     t = s.get("throughput") or {}
+    overall = s["overall"]
     print(
         f"\n{results.name} on {s['suite']}: {s['finished']}/{s['total']} episodes, "
-        f"SR {100 * results.sr:.2f}%, ATF {results.atf:.2f}"
+        f"SR {100 * results.sr:.2f}%{_interval(overall.get('sr_ci'), 100)}, "
+        f"ATF {results.atf:.2f}{_interval(overall.get('atf_ci'))} (95% intervals)"
     )
     if t.get("episodes"):
         print(

@@ -1,6 +1,7 @@
 """Pictures of a run, drawn with Pillow (no plotting library needed).
 
-* :func:`cell_chart`: SR and ATF per (target, distance) cell, one bar group per distance;
+* :func:`cell_chart`: SR and ATF per (target, distance) cell, one bar group per distance, with
+  the 95% intervals as error bars;
 * :func:`latency_histogram`: the distribution of step and ``session.run`` times;
 * :class:`EpisodeVideo`: an animated GIF of an episode as the policy saw it, with the step,
   whether it was tracked and the distance written on each frame.
@@ -32,9 +33,14 @@ def _panel(
     top: float,
     values: dict[tuple[str, str], float],
     fmt: str,
+    intervals: dict[tuple[str, str], tuple[float, float]] | None = None,
 ) -> None:
-    """One bar panel: a group per distance, a bar per target type."""
+    """One bar panel: a group per distance, a bar per target type, an error bar per interval."""
     x0, y0, x1, y1 = box
+
+    def y_of(value: float) -> float:
+        return y1 - (y1 - y0) * min(max(value, 0.0) / top, 1.0)
+
     draw.text((x0 - 44, y0 - 48), title, fill=_INK, font=_font(16))
     for k in range(5):
         y = y1 - (y1 - y0) * k / 4
@@ -49,25 +55,44 @@ def _panel(
             if v is None:
                 continue
             bx = gx + t * width
-            by = y1 - (y1 - y0) * min(v / top, 1.0)
+            by = y_of(v)
             draw.rectangle([bx, by, bx + width * 0.9, y1], fill=_COLORS[target])
-            draw.text((bx, by - 15), fmt.format(v), fill=_INK, font=_font(11))
+            label_y = by
+            ci = (intervals or {}).get((target, d))
+            if ci is not None:
+                cx, lo, hi = bx + width * 0.45, y_of(ci[0]), y_of(ci[1])
+                draw.line([(cx, lo), (cx, hi)], fill=_INK, width=2)
+                for y in (lo, hi):
+                    draw.line([(cx - 6, y), (cx + 6, y)], fill=_INK, width=2)
+                label_y = min(by, hi)
+            draw.text((bx, label_y - 15), fmt.format(v), fill=_INK, font=_font(11))
         draw.text((gx + width / 2, y1 + 6), d, fill=_INK, font=_font(13))
 
 
 def cell_chart(summary: dict[str, Any], path: str | Path, title: str = "") -> Path:
-    """Writes a PNG of SR (%) and ATF per (target, distance) cell of a summary."""
+    """Writes a PNG of SR (%) and ATF per (target, distance) cell of a summary.
+
+    Cells that carry 95% intervals (``sr_ci``, ``atf_ci``) get them as error bars.
+    """
     img = Image.new("RGB", (900, 440), _PAPER)
     draw = ImageDraw.Draw(img)
     cells = summary.get("by_cell", {})
     sr = {tuple(k.split("/")): 100 * c["sr"] for k, c in cells.items()}
     atf = {tuple(k.split("/")): c["atf"] for k, c in cells.items()}
+    sr_ci = {
+        tuple(k.split("/")): (100 * c["sr_ci"][0], 100 * c["sr_ci"][1])
+        for k, c in cells.items()
+        if "sr_ci" in c
+    }
+    atf_ci = {tuple(k.split("/")): tuple(c["atf_ci"]) for k, c in cells.items() if "atf_ci" in c}
     horizon = float(
         summary.get("run", {}).get("options", {}).get("spec_options", {}).get("horizon", 500)
     )
     draw.text((20, 12), title, fill=_INK, font=_font(18))
-    _panel(draw, (70, 110, 430, 380), "Success rate (%)", 100.0, sr, "{:.0f}")
-    _panel(draw, (520, 110, 880, 380), "Average tracked frames", horizon, atf, "{:.0f}")
+    _panel(draw, (70, 110, 430, 380), "Success rate (%)", 100.0, sr, "{:.0f}", sr_ci)
+    _panel(draw, (520, 110, 880, 380), "Average tracked frames", horizon, atf, "{:.0f}", atf_ci)
+    if sr_ci:
+        draw.text((20, 36), "error bars: 95% intervals", fill=_INK, font=_font(12))
     for t, target in enumerate(TARGET_TYPES):
         x = 300 + 160 * t
         draw.rectangle([x, 412, x + 14, 426], fill=_COLORS[target])

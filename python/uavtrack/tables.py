@@ -2,16 +2,24 @@
 
 A :class:`Table` holds display cells (``"98.47 / 203.93"``, the paper's Veh. / Ped. style) and,
 for CSV, one numeric row per value so that spreadsheets need no parsing.
+
+Scores of a run carry their 95% intervals: Markdown writes ``value [lo, hi]`` (the bounds
+rounded outwards to whole numbers, so the printed interval always contains the printed value),
+LaTeX ``$value^{+up}_{-down}$`` and CSV numeric ``_lo`` / ``_hi`` columns. The intervals are
+asymmetric (an SR of 0 out of 20 has [0, 16.1] %), so a ``±`` half-width would misstate them.
+Cells without intervals (the paper's reported numbers, or summaries written before intervals
+existed) print the value alone.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from .specs import DISTANCES, TARGET_TYPES
 
@@ -19,6 +27,18 @@ FORMATS: tuple[str, ...] = ("md", "csv", "tex")
 PAPER_LATENCY_S = 0.0571
 _LABEL = {"vehicle": "Veh.", "pedestrian": "Ped."}
 _TEX_ESCAPES = {"&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$"}
+INTERVAL_NOTE = (
+    "[lo, hi]: 95% interval, Wilson score for SR and percentile bootstrap of the mean "
+    "(2,000 resamples) for ATF, rounded outwards; with few episodes the ATF interval is too "
+    "narrow (zero width for one)."
+)
+# Rounding bounds outwards must not turn 16.000000001 into 17.
+_EPS = 1e-9
+
+
+def tex_escape(text: str) -> str:
+    """`text` with LaTeX's special characters escaped."""
+    return "".join(_TEX_ESCAPES.get(c, c) for c in text)
 
 
 @dataclass
@@ -33,6 +53,9 @@ class Table:
         csv_header: Column names of the CSV form (defaults to `header`).
         csv_rows: Rows of the CSV form (defaults to `rows`).
         note: A line printed under the table.
+        groups: Column groups (label, span) of a LaTeX header line above `header`.
+        tex_rows: Cells of the LaTeX form, already LaTeX (defaults to `rows`, escaped).
+        tex_note: LaTeX written under the tabular (the interval legend, say).
     """
 
     name: str
@@ -43,6 +66,8 @@ class Table:
     csv_rows: list[list[Any]] | None = None
     note: str = ""
     groups: list[tuple[str, int]] = field(default_factory=list)
+    tex_rows: list[list[str]] | None = None
+    tex_note: str = ""
 
     def markdown(self) -> str:
         """The table in GitHub Markdown, with its title and note."""
@@ -64,10 +89,7 @@ class Table:
 
     def latex(self) -> str:
         """The table as a booktabs ``table`` environment."""
-
-        def esc(text: str) -> str:
-            return "".join(_TEX_ESCAPES.get(c, c) for c in text)
-
+        esc = tex_escape
         spec = "l" + "c" * (len(self.header) - 1)
         lines = [
             r"\begin{table}[htbp]",
@@ -84,8 +106,14 @@ class Table:
             lines.append(" & ".join(cells) + r" \\")
         lines.append(" & ".join(rf"\textbf{{{esc(h)}}}" for h in self.header) + r" \\")
         lines.append(r"\midrule")
-        lines += [" & ".join(esc(c) for c in r) + r" \\" for r in self.rows]
-        lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+        body = (
+            self.tex_rows if self.tex_rows is not None else [[esc(c) for c in r] for r in self.rows]
+        )
+        lines += [" & ".join(r) + r" \\" for r in body]
+        lines += [r"\bottomrule", r"\end{tabular}"]
+        if self.tex_note:
+            lines += [r"\par\smallskip", rf"{{\footnotesize {self.tex_note}}}"]
+        lines.append(r"\end{table}")
         return "\n".join(lines) + "\n"
 
     def write(self, directory: Path) -> list[Path]:
@@ -107,13 +135,87 @@ def _num(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
-def _pair(cells: dict[str, Any], key: str, metric: str, targets: Sequence[str]) -> str:
+class Estimate(NamedTuple):
+    """A score in display units (SR in %) and its 95% interval, or None for no interval."""
+
+    value: float
+    lo: float | None
+    hi: float | None
+
+
+def estimate(cell: dict[str, Any] | None, metric: str) -> Estimate | None:
+    """`metric` ("sr" or "atf") of an aggregate with its interval; None without the cell."""
+    if not cell:
+        return None
     scale = 100.0 if metric == "sr" else 1.0
-    values = []
-    for t in targets:
-        c = cells.get(f"{t}/{key}")
-        values.append(_num(scale * c[metric]) if c else "-")
-    return " / ".join(values)
+    ci = cell.get(f"{metric}_ci")
+    if ci is None:
+        return Estimate(scale * cell[metric], None, None)
+    return Estimate(scale * cell[metric], scale * ci[0], scale * ci[1])
+
+
+def md_estimate(e: Estimate | None) -> str:
+    """``12.73 [5, 25]``: the value and its interval rounded outwards; ``-`` for none."""
+    if e is None:
+        return "-"
+    if e.lo is None or e.hi is None:
+        return _num(e.value)
+    return f"{_num(e.value)} [{math.floor(e.lo + _EPS):.0f}, {math.ceil(e.hi - _EPS):.0f}]"
+
+
+def tex_estimate(e: Estimate | None) -> str:
+    """``$12.73^{+12.3}_{-7.7}$``: the distances to the bounds, rounded up to one decimal."""
+    if e is None:
+        return "-"
+    if e.lo is None or e.hi is None:
+        return _num(e.value)
+    up = math.ceil(10 * (e.hi - e.value) - _EPS) / 10
+    down = math.ceil(10 * (e.value - e.lo) - _EPS) / 10
+    return f"${e.value:.2f}^{{+{up:.1f}}}_{{-{down:.1f}}}$"
+
+
+def csv_estimate(e: Estimate | None) -> list[Any]:
+    """Value, lo and hi as numbers (empty strings where missing)."""
+    if e is None:
+        return ["", "", ""]
+    return [e.value, "" if e.lo is None else e.lo, "" if e.hi is None else e.hi]
+
+
+def _has_interval(cells: Sequence[dict[str, Any] | None]) -> bool:
+    return any(c and "sr_ci" in c for c in cells)
+
+
+def _interval_notes(
+    counts: dict[str, set[int]], plain: bool = False, unit: str = "cell"
+) -> tuple[str, str]:
+    """The Markdown and LaTeX legends: the method, episodes per `unit`, rows without intervals.
+
+    Args:
+        counts: Per model with intervals, the episode counts of its cells.
+        plain: Some rows have no intervals (the paper's reported numbers).
+        unit: What a cell is, for the episode counts.
+    """
+    parts = [INTERVAL_NOTE]
+    per = [f"{m} {min(n)}" + (f"-{max(n)}" if len(n) > 1 else "") for m, n in counts.items()]
+    parts.append(f"Episodes per {unit}: " + ", ".join(per) + ".")
+    if plain:
+        parts.append("Rows without intervals report no episode counts (the paper's numbers).")
+    md = " ".join(parts)
+    return md, tex_escape(md).replace("[lo, hi]", "$^{+}_{-}$")
+
+
+def _pair(
+    cells: dict[str, Any], key: str, metric: str, targets: Sequence[str]
+) -> list[Estimate | None]:
+    return [estimate(cells.get(f"{t}/{key}"), metric) for t in targets]
+
+
+def _md_pair(pair: list[Estimate | None]) -> str:
+    return " / ".join(md_estimate(e) for e in pair)
+
+
+def _tex_pair(pair: list[Estimate | None]) -> str:
+    return " / ".join(tex_estimate(e) for e in pair)
 
 
 def cell_header(distances: Sequence[str] = DISTANCES) -> list[str]:
@@ -142,22 +244,46 @@ def overall_table(
         targets: Target types, in the order of the ``Veh. / Ped.`` cells.
         distances: Distance categories, one ATF and SR column pair each.
     """
-    rows, csv_rows = [], []
+    rows, tex_rows, csv_rows = [], [], []
+    counts: dict[str, set[int]] = {}
+    plain = []
     for model, summary in runs:
         cells = summary["by_cell"]
         row = [model, _targets_label(targets)]
+        tex_row = [tex_escape(model), tex_escape(_targets_label(targets))]
         for d in distances:
-            row += [_pair(cells, d, "atf", targets), _pair(cells, d, "sr", targets)]
+            for metric in ("atf", "sr"):
+                pair = _pair(cells, d, metric, targets)
+                row.append(_md_pair(pair))
+                tex_row.append(_tex_pair(pair))
         rows.append(row)
+        tex_rows.append(tex_row)
+        shown = [cells.get(f"{t}/{d}") for t in targets for d in distances]
+        if _has_interval(shown):
+            counts[model] = {c["episodes"] for c in shown if c}
+        else:
+            plain.append(model)
         for t in targets:
             csv_row: list[Any] = [model, t]
             for d in distances:
                 c = cells.get(f"{t}/{d}")
-                csv_row += [c["atf"], 100 * c["sr"], c["episodes"]] if c else ["", "", 0]
+                csv_row += csv_estimate(estimate(c, "atf")) + csv_estimate(estimate(c, "sr"))
+                csv_row.append(c["episodes"] if c else 0)
             csv_rows.append(csv_row)
     csv_header = ["model", "target"] + [
-        f"{d}_{m}" for d in distances for m in ("atf", "sr_percent", "episodes")
+        f"{d}_{m}"
+        for d in distances
+        for m in (
+            "atf",
+            "atf_lo",
+            "atf_hi",
+            "sr_percent",
+            "sr_percent_lo",
+            "sr_percent_hi",
+            "episodes",
+        )
     ]
+    note, tex_note = _interval_notes(counts, bool(plain)) if counts else ("", "")
     return Table(
         name,
         title,
@@ -165,7 +291,10 @@ def overall_table(
         rows,
         csv_header,
         csv_rows,
+        note,
         groups=[("", 2)] + [(d.capitalize(), 2) for d in distances],
+        tex_rows=tex_rows,
+        tex_note=tex_note,
     )
 
 
@@ -177,22 +306,34 @@ def town_table(
 ) -> Table:
     """The appendix's per-map table: a row per model, Vehicle and Pedestrian x distance."""
     header = ["Model"] + [f"{_LABEL[t]} {h}" for t in targets for h in cell_header(distances)]
-    rows, csv_rows = [], []
+    rows, tex_rows, csv_rows = [], [], []
+    counts: dict[str, set[int]] = {}
     for model, summary in runs:
         cells = summary.get("by_town_cell", {}).get(town)
         if not cells:
             continue
-        row, csv_row = [model], [model]
+        row, tex_row, csv_row = [model], [tex_escape(model)], [model]
         for t in targets:
             for d in distances:
                 c = cells.get(f"{t}/{d}")
-                row += [_num(c["atf"]), _num(100 * c["sr"])] if c else ["-", "-"]
-                csv_row += [c["atf"], 100 * c["sr"]] if c else ["", ""]
+                for metric in ("atf", "sr"):
+                    e = estimate(c, metric)
+                    row.append(md_estimate(e))
+                    tex_row.append(tex_estimate(e))
+                    csv_row += csv_estimate(e)
         rows.append(row)
+        tex_rows.append(tex_row)
         csv_rows.append(csv_row)
+        if _has_interval(list(cells.values())):
+            counts[model] = {c["episodes"] for c in cells.values()}
     csv_header = ["model"] + [
-        f"{t}_{d}_{m}" for t in targets for d in distances for m in ("atf", "sr_percent")
+        f"{t}_{d}_{m}{b}"
+        for t in targets
+        for d in distances
+        for m in ("atf", "sr_percent")
+        for b in ("", "_lo", "_hi")
     ]
+    note, tex_note = _interval_notes(counts) if counts else ("", "")
     return Table(
         f"town_{town}",
         f"Detailed tracking performance on {town}",
@@ -200,7 +341,10 @@ def town_table(
         rows,
         csv_header,
         csv_rows,
+        note,
         groups=[("", 1)] + [(t.capitalize(), 2 * len(distances)) for t in targets],
+        tex_rows=tex_rows,
+        tex_note=tex_note,
     )
 
 
@@ -288,16 +432,44 @@ def prompt_sensitivity_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Tabl
 def zero_shot_group_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
     """Raw ATF and SR (%) per zero-shot substitution group and target type."""
     header = ["Model", "Group", "Veh. ATF", "Veh. SR (%)", "Ped. ATF", "Ped. SR (%)", "Episodes"]
-    rows = []
+    rows, tex_rows, csv_rows = [], [], []
+    counts: dict[str, set[int]] = {}
     for model, summary in runs:
         groups = summary.get("by_group")
         if not groups:
             continue
         for group in ("object", "verb", "distance"):
             row, n = [model, group.capitalize()], 0
+            tex_row = [tex_escape(model), group.capitalize()]
+            csv_row: list[Any] = [model, group]
             for t in TARGET_TYPES:
                 g = groups.get(f"{group}/{t}")
-                row += [_num(g["atf"]), _num(100 * g["sr"])] if g else ["-", "-"]
+                for metric in ("atf", "sr"):
+                    e = estimate(g, metric)
+                    row.append(md_estimate(e))
+                    tex_row.append(tex_estimate(e))
+                    csv_row += csv_estimate(e)
                 n += g["episodes"] if g else 0
             rows.append(row + [str(n)])
-    return Table("zero_shot_groups", "Zero-shot prompts per substitution group", header, rows)
+            tex_rows.append(tex_row + [str(n)])
+            csv_rows.append(csv_row + [n])
+        if _has_interval(list(groups.values())):
+            counts[model] = {g["episodes"] for g in groups.values()}
+    csv_header = ["model", "group"] + [
+        f"{t}_{m}{b}"
+        for t in TARGET_TYPES
+        for m in ("atf", "sr_percent")
+        for b in ("", "_lo", "_hi")
+    ]
+    note, tex_note = _interval_notes(counts, unit="group and target") if counts else ("", "")
+    return Table(
+        "zero_shot_groups",
+        "Zero-shot prompts per substitution group",
+        header,
+        rows,
+        csv_header + ["episodes"],
+        csv_rows,
+        note,
+        tex_rows=tex_rows,
+        tex_note=tex_note,
+    )
