@@ -1,85 +1,111 @@
 """The paper's reported numbers, to set beside a run (``uavtrack report --paper``).
 
-From "UAV-Track VLA: Embodied Aerial Tracking via Vision-Language-Action Models": the tables
-"Quantitative results on Seen Maps", "Zero-shot performance on Unseen Maps", "Inference
-Efficiency Comparison" and "Normalized Performance Impact of Single-Variable Prompt
-Substitution". They were measured in CARLA, not in this engine's city: read them as the
-paper's reference points, not as scores of the same episodes.
+From "UAV-Track VLA: Embodied Aerial Tracking via Vision-Language-Action Models": the seen and
+unseen tables, the ablation "w/o Aux Head" and the appendix's per-town tables (all transcribed
+in :mod:`uavtrack.paper_tables`), "Inference Efficiency Comparison" and "Normalized Performance
+Impact of Single-Variable Prompt Substitution". They were measured in CARLA, not in this
+engine's city: read them as the paper's reference points, not as scores of the same episodes.
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from typing import Any
 
-from .specs import DISTANCES
+from .paper_tables import (
+    ABLATION,
+    SEEN_MAPS,
+    TOWN_MODELS,
+    TOWN_TABLES,
+    UNSEEN_MAPS,
+    PooledRows,
+    TownRow,
+)
+from .specs import DISTANCES, SEEN_TOWNS, TARGET_TYPES, UNSEEN_TOWNS
 
-# model -> per distance (close, suitable, far): (veh ATF, ped ATF, veh SR %, ped SR %)
-_SEEN: dict[str, tuple[tuple[float, float, float, float], ...]] = {
-    "ACT": ((36.00, 18.50, 0, 0), (30.17, 20.70, 0, 0), (33.24, 21.52, 0, 0)),
-    "WALL-OSS": ((25.67, 44.51, 0, 0), (47.80, 55.88, 0, 2.44), (40.29, 41.62, 0, 0)),
-    "pi0": ((67.14, 86.27, 1.43, 0), (94.53, 142.78, 7.35, 18.75), (89.14, 133.53, 3.39, 17.65)),
-    "pi0.5": (
-        (81.07, 110.44, 5.56, 7.41),
-        (138.55, 191.97, 22.54, 28.57),
-        (174.81, 214.28, 33.90, 44.44),
-    ),
-    "UAV-Track VLA": (
-        (98.47, 203.93, 12.73, 31.82),
-        (164.79, 263.61, 29.61, 60.20),
-        (194.91, 269.65, 37.88, 61.76),
-    ),
-}
-_UNSEEN: dict[str, tuple[tuple[float, float, float, float], ...]] = {
-    "ACT": ((31.21, 18.35, 0, 0), (31.61, 18.65, 0, 0), (39.14, 19.71, 0, 0)),
-    "WALL-OSS": ((29.63, 39.30, 0, 0), (46.59, 52.56, 0, 0), (34.78, 41.82, 0, 0)),
-    "pi0": (
-        (76.05, 84.83, 2.63, 4.35),
-        (95.22, 148.20, 10.00, 20.00),
-        (76.91, 146.42, 2.22, 21.05),
-    ),
-    "pi0.5": (
-        (83.49, 130.86, 4.88, 23.81),
-        (201.72, 135.38, 33.33, 23.81),
-        (128.20, 139.18, 17.07, 5.88),
-    ),
-    "UAV-Track VLA": (
-        (75.56, 148.94, 6.67, 29.41),
-        (150.00, 210.24, 29.79, 36.84),
-        (159.84, 226.90, 27.91, 55.00),
-    ),
-}
+# tab:latency: "Inference Efficiency Comparison", mean seconds per step.
 LATENCY_S: dict[str, float] = {
     "WALL-OSS": 0.4524,
     "pi0.5": 0.0857,
     "pi0": 0.0691,
     "UAV-Track VLA": 0.0571,
 }
-# UAV-Track VLA: group -> (veh norm. ATF, veh norm. SR, ped norm. ATF, ped norm. SR)
+# The prompt-substitution table, UAV-Track VLA:
+# group -> (veh norm. ATF, veh norm. SR, ped norm. ATF, ped norm. SR)
 PROMPT_SENSITIVITY: dict[str, tuple[float, float, float, float]] = {
     "object": (1.46, 1.60, 1.04, 0.79),
     "verb": (1.30, 1.38, 2.53, 1.46),
     "distance": (1.96, 2.18, 2.39, 4.76),
 }
+# Pooled rows per suite: the main table's models and the ablation's "w/o Aux Head", in the
+# per-town tables' row order (the main table's UAV-Track VLA row, which the ablation repeats).
+_POOLED: dict[str, dict[str, PooledRows]] = {
+    suite: {m: {**ABLATION[suite], **table}[m] for m in TOWN_MODELS}
+    for suite, table in (("seen", SEEN_MAPS), ("unseen", UNSEEN_MAPS))
+}
+# The paper's towns are ours (its "Town10" is Town10HD, keyed so in TOWN_TABLES).
+_SUITE_TOWNS: dict[str, tuple[str, ...]] = {"seen": SEEN_TOWNS, "unseen": UNSEEN_TOWNS}
+# The paper prints no episode counts; a paper cell says 0.
+_NO_EPISODES = 0
 
 
-def _summary(suite: str, rows: tuple[tuple[float, float, float, float], ...]) -> dict[str, Any]:
+def _cell(atf: float, sr_percent: float) -> dict[str, Any]:
+    return {"atf": atf, "sr": sr_percent / 100, "episodes": _NO_EPISODES}
+
+
+def _pooled_cells(rows: PooledRows) -> dict[str, dict[str, Any]]:
     cells = {}
     for d, (veh_atf, ped_atf, veh_sr, ped_sr) in zip(DISTANCES, rows, strict=True):
-        cells[f"vehicle/{d}"] = {"atf": veh_atf, "sr": veh_sr / 100, "episodes": 0}
-        cells[f"pedestrian/{d}"] = {"atf": ped_atf, "sr": ped_sr / 100, "episodes": 0}
-    return {"suite": suite, "by_cell": cells}
+        cells[f"vehicle/{d}"] = _cell(veh_atf, veh_sr)
+        cells[f"pedestrian/{d}"] = _cell(ped_atf, ped_sr)
+    return cells
 
 
-def paper_runs(suites: set[str]) -> list[tuple[str, dict[str, Any]]]:
+def town_cells(row: TownRow) -> dict[str, dict[str, Any]]:
+    """One per-town table row as a summary's cells (``"vehicle/close"`` -> ATF, SR, episodes).
+
+    Args:
+        row: (Vehicle, Pedestrian) values of :data:`uavtrack.paper_tables.TOWN_TABLES`.
+    """
+    cells = {}
+    for target, values in zip(TARGET_TYPES, row, strict=True):
+        pairs = zip(values[0::2], values[1::2], strict=True)
+        for d, (atf, sr) in zip(DISTANCES, pairs, strict=True):
+            cells[f"{target}/{d}"] = _cell(atf, sr)
+    return cells
+
+
+def _suite_summary(suite: str, model: str, towns: Collection[str] | None) -> dict[str, Any]:
+    by_town = {
+        town: town_cells(TOWN_TABLES[town][model])
+        for town in _SUITE_TOWNS[suite]
+        if (towns is None or town in towns) and model in TOWN_TABLES[town]
+    }
+    return {
+        "suite": suite,
+        "by_cell": _pooled_cells(_POOLED[suite][model]),
+        "by_town_cell": by_town,
+    }
+
+
+def paper_runs(
+    suites: Collection[str], towns: Collection[str] | None = None
+) -> list[tuple[str, dict[str, Any]]]:
     """(name, summary) pairs of the paper's models for the suites asked for.
 
-    The summaries carry ``by_cell`` for the seen and unseen suites, ``latency`` (mean only)
-    and, for UAV-Track VLA on zero-shot, ``prompt_sensitivity``.
+    The seen and unseen summaries carry ``by_cell`` (the pooled table, the ablation table for
+    the ``w/o Aux Head`` model) and ``by_town_cell`` (the appendix's per-town tables, laid out
+    like a run's). There are also ``latency`` summaries (mean only) and, for UAV-Track VLA on
+    zero-shot, ``prompt_sensitivity``.
+
+    Args:
+        suites: Suites of the runs the paper is set beside.
+        towns: Towns to give per-town cells for (a report's runs' towns); None gives all.
     """
     out: list[tuple[str, dict[str, Any]]] = []
-    for suite, table in (("seen", _SEEN), ("unseen", _UNSEEN)):
+    for suite in ("seen", "unseen"):
         if suite in suites:
-            out += [(f"{m} (paper)", _summary(suite, rows)) for m, rows in table.items()]
+            out += [(f"{m} (paper)", _suite_summary(suite, m, towns)) for m in _POOLED[suite]]
     if "zero-shot" in suites:
         sens: dict[str, Any] = {
             "vehicle": {"atf": {}, "sr": {}},
