@@ -190,7 +190,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     if args.paper:
         from .paper import paper_runs
 
-        runs = paper_runs({s["suite"] for _, s in runs}) + runs
+        # Per-town paper rows only for the towns the runs cover, not every town of the suite.
+        towns = {t for _, s in runs for t in s.get("by_town_cell", {})}
+        runs = paper_runs({s["suite"] for _, s in runs}, towns) + runs
     tables = summary_tables(runs)
     print("\n\n".join(t.markdown() for t in tables))
     if args.out:
@@ -287,7 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("runs", nargs="+", help="run directories (results/<run>)")
     rp.add_argument("--out", help="also write the tables here as .md, .csv and .tex")
     rp.add_argument(
-        "--paper", action="store_true", help="add the paper's reported numbers (CARLA) as rows"
+        "--paper",
+        action="store_true",
+        help="add the paper's reported numbers (CARLA) as rows, per town and ablation too",
     )
     rp.set_defaults(func=cmd_report)
 

@@ -204,7 +204,11 @@ def summary_tables(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[Table]:
             title = f"Quantitative results on {label[suite]}"
             tables.append(overall_table(sel, f"{suite}_overall", title))
     towns = sorted({t for _, s in runs for t in s.get("by_town_cell", {})})
-    tables += [town_table(_distinct(runs, "by_town_cell"), town) for town in towns]
+    for town in towns:
+        # Labelled by suite only where a model has two runs on this town (a town belongs to
+        # one of seen and unseen, so the paper's seen and unseen rows never clash here).
+        on_town = [(m, s) for m, s in runs if town in s.get("by_town_cell", {})]
+        tables.append(town_table(_distinct(on_town, "by_town_cell"), town))
     if any(s.get("latency") for _, s in runs):
         tables.append(latency_table(_distinct(runs, "latency")))
     if any(s.get("by_group") for _, s in runs):
