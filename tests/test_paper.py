@@ -34,15 +34,22 @@ HALF_LAST_DIGIT = 0.005 + 1e-9  # two printed decimals, with room for float erro
 MAX_TOWN_EPISODES = 40
 SUITE_TOWNS = {"seen": SEEN_TOWNS, "unseen": UNSEEN_TOWNS}
 CELLS = [f"{t}/{d}" for t in TARGET_TYPES for d in DISTANCES]
+BOTH = ("atf", "sr")
 # The seen cells whose pooled (ATF, SR) no per-town counts reproduce, as printed in the paper
-# (see uavtrack.paper_tables): WALL-OSS's pooled Ped. Suitable SR of 2.44 % over towns of 0 %,
-# three more pooled cells of tab:seen_maps, and the whole seen row of the ablation model.
-POOLING_DISCREPANCIES = {
-    ("seen", "WALL-OSS", "vehicle/far"),
-    ("seen", "WALL-OSS", "pedestrian/suitable"),
-    ("seen", "pi0.5", "vehicle/far"),
-    ("seen", "pi0.5", "pedestrian/far"),
-    *(("seen", ABLATION_MODEL, cell) for cell in CELLS),
+# (see uavtrack.paper_tables), each with the metrics that still pool when taken alone:
+# WALL-OSS's pooled Ped. Suitable SR of 2.44 % over towns of 0 %, three more pooled cells of
+# tab:seen_maps, and the whole seen row of the ablation model.
+NOT_POOLING = {
+    ("seen", "WALL-OSS", "vehicle/far"): ("sr",),
+    ("seen", "WALL-OSS", "pedestrian/suitable"): ("atf",),
+    ("seen", "pi0.5", "vehicle/far"): BOTH,
+    ("seen", "pi0.5", "pedestrian/far"): BOTH,
+    ("seen", ABLATION_MODEL, "vehicle/close"): BOTH,
+    ("seen", ABLATION_MODEL, "vehicle/suitable"): ("atf",),
+    ("seen", ABLATION_MODEL, "vehicle/far"): BOTH,
+    ("seen", ABLATION_MODEL, "pedestrian/close"): BOTH,
+    ("seen", ABLATION_MODEL, "pedestrian/suitable"): BOTH,
+    ("seen", ABLATION_MODEL, "pedestrian/far"): ("atf",),
 }
 # The one pooled value outside its towns' range: WALL-OSS seen Ped. Suitable SR.
 OUT_OF_RANGE = {("seen", "WALL-OSS", "pedestrian/suitable", "sr")}
@@ -57,15 +64,21 @@ def _printed(cell):
     return cell["atf"], 100 * cell["sr"]
 
 
-def _episode_counts(atf, sr_percent, max_n):
-    """(n, k, lowest T, highest T) for every episode count n <= max_n that prints as given."""
+def _episode_counts(atf, sr_percent, max_n, metrics=BOTH):
+    """(n, k, lowest T, highest T) for every n <= max_n that prints as given.
+
+    Only the metrics named are checked; k (without "sr") or T (without "atf") is then 0.
+    """
     out = []
     for n in range(1, max_n + 1):
-        k = round(sr_percent * n / 100)
-        if abs(100 * k / n - sr_percent) > HALF_LAST_DIGIT:
-            continue
-        low = max(0, math.ceil(n * (atf - HALF_LAST_DIGIT)))
-        high = min(HORIZON * n, math.floor(n * (atf + HALF_LAST_DIGIT)))
+        k, low, high = 0, 0, 0
+        if "sr" in metrics:
+            k = round(sr_percent * n / 100)
+            if abs(100 * k / n - sr_percent) > HALF_LAST_DIGIT:
+                continue
+        if "atf" in metrics:
+            low = max(0, math.ceil(n * (atf - HALF_LAST_DIGIT)))
+            high = min(HORIZON * n, math.floor(n * (atf + HALF_LAST_DIGIT)))
         if low <= high:
             out.append((n, k, low, high))
     return out
@@ -81,25 +94,27 @@ def _merge(intervals: Iterable[tuple[int, int]]) -> list[tuple[int, int]]:
     return merged
 
 
-def _pools(towns, pooled):
-    """Whether per-town counts exist that print every town's (ATF, SR) and the pooled pair.
+def _pools(towns, pooled, metrics=BOTH):
+    """Whether per-town counts exist that print every town's values and the pooled ones.
 
     A dynamic programme over the towns: (episodes, successes) so far -> the possible totals of
-    tracked frames, kept as merged integer intervals.
+    tracked frames, kept as merged integer intervals. Only the metrics named are checked.
     """
     states = {(0, 0): [(0, 0)]}
     for atf, sr in towns:
         grown: dict[tuple[int, int], list[tuple[int, int]]] = {}
         for (n0, k0), frames in states.items():
-            for n, k, low, high in _episode_counts(atf, sr, MAX_TOWN_EPISODES):
+            for n, k, low, high in _episode_counts(atf, sr, MAX_TOWN_EPISODES, metrics):
                 grown.setdefault((n0 + n, k0 + k), []).extend(
                     (a + low, b + high) for a, b in frames
                 )
         states = {key: _merge(frames) for key, frames in grown.items()}
     atf, sr = pooled
     for (n, k), frames in states.items():
-        if abs(100 * k / n - sr) > HALF_LAST_DIGIT:
+        if "sr" in metrics and abs(100 * k / n - sr) > HALF_LAST_DIGIT:
             continue
+        if "atf" not in metrics:
+            return True
         low, high = math.ceil(n * (atf - HALF_LAST_DIGIT)), math.floor(n * (atf + HALF_LAST_DIGIT))
         if any(max(a, low) <= min(b, high) for a, b in frames):
             return True
@@ -137,7 +152,14 @@ def test_pooled_tables_are_episode_weighted_means_of_the_town_tables():
         for suite, model, cell, pooled, towns in _pooled_cells()
         if not _pools(towns, pooled)
     }
-    assert not_pooling == POOLING_DISCREPANCIES
+    assert not_pooling == set(NOT_POOLING)
+
+
+def test_cells_that_do_not_pool_pool_in_the_expected_metrics_alone():
+    for suite, model, cell, pooled, towns in _pooled_cells():
+        if (suite, model, cell) in NOT_POOLING:
+            alone = tuple(m for m in BOTH if _pools(towns, pooled, (m,)))
+            assert alone == NOT_POOLING[suite, model, cell], (suite, model, cell)
 
 
 def test_pooled_values_lie_between_their_towns():

@@ -8,17 +8,19 @@ Consistency with the pooled tables (checked in ``tests/test_paper.py``): the poo
 episode-weighted means of the per-town ones (pooled SR = all successes / all episodes, pooled
 ATF = all tracked frames / all episodes), the per-town episode counts being unprinted. Per-town
 counts of at most 40 episodes that reproduce every printed per-town SR and ATF and the pooled
-pair exist for every cell of the unseen tables and for most of the seen ones. They do not exist
-in these seen cells, which the paper prints as they are:
+pair exist for every cell of the unseen tables and for 26 of the 36 seen cells. They do not
+exist in these seen cells, which the paper prints as they are:
 
 * ``tab:seen_maps`` WALL-OSS Ped. Suitable: SR 2.44 % although every seen town has 0 %;
-* ``tab:seen_maps`` WALL-OSS Veh. Far (ATF 40.29) and pi0.5 Veh. Far and Ped. Far: no counts
-  reproduce the pooled ATF with the pooled SR;
+* ``tab:seen_maps`` WALL-OSS Veh. Far: no such counts give the pooled ATF 40.29, which needs a
+  large share of the episodes in Town05 (45.69; the other towns are at most 35.85);
+* ``tab:seen_maps`` pi0.5 Veh. Far and Ped. Far: SR and ATF each pool alone, not together;
 * ``tab:ablation`` Seen, w/o Aux Head: none of its six cells pools from that model's seen
-  per-town rows (its Veh. Suitable ATF 176.13 lies far above all but one town's value), so
-  the ablation's seen row and the appendix rows look like different evaluations.
+  per-town rows, and its Veh. Suitable SR 29.87 % and Ped. Far SR 39.29 % not even alone, so
+  the ablation's seen row and the appendix rows look like different evaluations. Its unseen
+  row pools.
 
-Every pooled value but WALL-OSS's 2.44 % still lies between its towns' lowest and highest.
+Every pooled value but WALL-OSS's 2.44 % lies between its towns' lowest and highest.
 """
 
 from __future__ import annotations
