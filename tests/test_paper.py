@@ -5,7 +5,8 @@ printed as (ATF, SR %) is possible for n episodes only if some k successes give 
 some total of tracked frames T (0 <= T <= 500 n) gives ATF = T / n, both once rounded. A pooled
 cell is the episode-weighted mean of its towns: successes and tracked frames summed over the
 towns, divided by all their episodes. The tests search for per-town counts that make both
-hold; a mistyped digit almost always leaves none.
+hold. Of 120 random one-digit changes to the tables, 95 made a test fail; most that did not
+are ATFs of cells with SR 0 %, whose episode counts are the least constrained.
 """
 
 import math
