@@ -54,7 +54,7 @@ def test_onnx_policy_run_writes_episodes_summary_and_tables(tmp_path, models):
     run = tmp_path / "constant-seen"
     assert res.run_dir == run
     lines = (run / "episodes.jsonl").read_text().splitlines()
-    assert len(lines) == 2 and json.loads(lines[0])["key"] == "seen/00000"
+    assert len(lines) == 2 and json.loads(lines[0])["key"] == "seen/Town02/vehicle/close/0000"
     assert all("target_pose_mae" in e for e in res.episodes)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["finished"] == summary["total"] == 2 and summary["complete"]
@@ -75,7 +75,7 @@ def test_onnx_policy_run_writes_episodes_summary_and_tables(tmp_path, models):
 def test_videos_record_what_the_policy_saw(tmp_path, models):
     res = uavtrack.evaluate(models["constant"], out=tmp_path, videos=1, progress=False, **SMALL)
     gifs = sorted((res.run_dir / "videos").glob("*.gif"))
-    assert [g.name for g in gifs] == ["seen_00000.gif"]
+    assert [g.name for g in gifs] == ["seen_Town02_vehicle_close_0000.gif"]
     assert Image.open(gifs[0]).n_frames == res.episodes[0]["steps"] + 1
     with pytest.raises(InvalidParameterError, match="latency mode"):
         uavtrack.evaluate("expert", out=tmp_path, videos=1, batch=2, progress=False, **SMALL)
@@ -174,7 +174,9 @@ def test_nan_outputs_are_invalid_control_and_the_run_goes_on(tmp_path, models):
 
 
 def test_a_model_that_raises_stops_with_a_clear_error(tmp_path, models):
-    with pytest.raises(PolicyRuntimeError, match=r"raised in session.run.*episode seen/00000"):
+    with pytest.raises(
+        PolicyRuntimeError, match=r"raised in session.run.*episode seen/Town02/vehicle/close/0000"
+    ):
         uavtrack.evaluate(models["raises"], out=tmp_path, progress=False, **SMALL)
     summary = json.loads((tmp_path / "broken-seen" / "summary.json").read_text())
     assert summary["finished"] == 0 and not summary["complete"]
@@ -275,11 +277,13 @@ def test_zero_shot_run_has_group_and_sensitivity_tables(tmp_path):
         "zero-shot",
         out=tmp_path,
         progress=False,
-        episodes_per_cell=1,
+        episodes_per_cell=5,
         towns=["Town05"],
         distances=["close"],
     )
-    assert len(res.episodes) == 3  # the three close zero-shot prompts
+    # The three close zero-shot prompts, each with 5 episodes over the 5 seen towns: one each
+    # in Town05.
+    assert len(res.episodes) == 3
     names = {t.name for t in res.tables()}
     assert {"zero-shot_overall", "zero_shot_groups", "prompt_sensitivity"} <= names
     assert set(res.summary["by_group"]) == {"distance/vehicle", "distance/pedestrian"}

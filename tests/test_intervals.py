@@ -96,7 +96,7 @@ def test_build_summary_nests_town_cells_and_gives_zero_shot_groups_intervals(tmp
         "zero-shot",
         out=tmp_path,
         progress=False,
-        episodes_per_cell=1,
+        episodes_per_cell=5,
         towns=["Town05"],
         distances=["close"],
     )

@@ -199,7 +199,8 @@ def test_paper_runs_carry_each_town_of_the_suite_laid_out_like_a_run(suite):
 
 
 def test_report_with_paper_shows_per_town_and_ablation_rows_for_the_runs_towns(tmp_path, capsys):
-    small = {"targets": ["vehicle"], "distances": ["close"], "episodes_per_cell": 1}
+    # 5 per cell: one episode of the cell in each seen town (3 of them in each unseen town).
+    small = {"targets": ["vehicle"], "distances": ["close"], "episodes_per_cell": 5}
     uavtrack.evaluate("hover", towns=["Town10HD"], out=tmp_path, progress=False, **small)
     uavtrack.evaluate("hover", "unseen", towns=["Town01"], out=tmp_path, progress=False, **small)
     runs = [str(tmp_path / "hover-seen"), str(tmp_path / "hover-unseen")]

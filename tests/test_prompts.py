@@ -69,7 +69,8 @@ def test_suites_filter_and_count():
     assert len(build_suite("seen", quick=True)) == 12
     assert {e.spec["town"] for e in build_suite("seen", quick=True)} == set(uavtrack.SEEN_TOWNS)
     unseen = build_suite("unseen", targets=["pedestrian"], distances=["far"], episodes_per_cell=3)
-    assert [e.spec["town"] for e in unseen] == ["Town01", "Town03", "Town04"]
+    # The cell (pedestrian, far) is the suite's sixth: its episodes start at the third town.
+    assert [e.spec["town"] for e in unseen] == ["Town04", "Town01", "Town03"]
     z = build_suite("zero-shot", targets=["vehicle"], distances=["close"], episodes_per_cell=2)
     assert len(z) == 2 * 2 and all(e.group == "distance" for e in z)
     with pytest.raises(InvalidParameterError, match="unknown suite"):

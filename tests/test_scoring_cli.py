@@ -4,6 +4,7 @@ import pytest
 
 import uavtrack
 from uavtrack.cli import main
+from uavtrack.suites import build_suite
 
 
 def test_expert_tracks_hover_loses():
@@ -78,7 +79,7 @@ def test_cli_run_expert(tmp_path, capsys):
         [
             "run-expert",
             "--towns",
-            "Town02",
+            "unseen",
             "--episodes-per-cell",
             "2",
             "--distances",
@@ -91,10 +92,14 @@ def test_cli_run_expert(tmp_path, capsys):
     assert code == 0
     out = capsys.readouterr().out
     assert "| expert | Veh. / Ped. |" in out and "| hover |" in out and "Far SR (%)" in out
+    assert "Protocol default: FOV centre" in out
     lines = (tmp_path / "expert.episodes.jsonl").read_text().splitlines()
-    assert len(lines) == 4 and json.loads(lines[0])["town"] == "Town02"
+    # The episodes are the unseen suite's: the same as uavtrack evaluate runs.
+    keys = [e.spec["seed"] for e in build_suite("unseen", distances=["far"], episodes_per_cell=2)]
+    assert [json.loads(line)["seed"] for line in lines] == keys
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["custom/hover"]["summary"]["overall"]["episodes"] == 4
+    assert summary["unseen/hover"]["summary"]["overall"]["episodes"] == 4
+    assert summary["protocol"]["fov"] == "centre"
 
 
 @pytest.mark.parametrize(
@@ -106,19 +111,16 @@ def test_cli_run_expert(tmp_path, capsys):
     ],
 )
 def test_cli_bad_input_exits_2(argv, capsys):
-    with pytest.raises(SystemExit) if "genius" in argv else _nullcontext():
+    if "genius" in argv:
+        # argparse rejects the value itself, with its own exit code 2.
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        code = exc.value.code
+    else:
         code = main(argv)
-        assert code == 2
+    assert code == 2
     err = capsys.readouterr().err
     assert "error" in err
-
-
-class _nullcontext:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 def test_cli_towns(capsys):

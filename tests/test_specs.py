@@ -21,7 +21,7 @@ def test_sampling_is_deterministic_and_complete():
         assert key in a
     assert a["instruction"].startswith("Track the ")
     assert a["instruction"].endswith(" at a long distance.")
-    assert a["offset"]["scale"] == pytest.approx(3.9)
+    assert a["protocol"]["start"] == {"scale": 1.0, "origin": "box"}
 
 
 def test_weather_in_the_papers_ranges():
@@ -90,14 +90,23 @@ def test_resolve_towns_and_grid():
         uavtrack.episode_grid(["Town01"], episodes_per_cell=0)
 
 
-def test_lookalikes_are_rare():
-    with_lookalike = 0
+def _episodes_with_lookalikes(distractors: str) -> int:
+    count = 0
     for seed in range(15):
-        spec = uavtrack.sample_spec("Town03", seed, "vehicle", "close", generic_phrase=0.0)
+        spec = uavtrack.sample_spec(
+            "Town03", seed, "vehicle", "close", generic_phrase=0.0, distractors=distractors
+        )
         env = uavtrack.TrackingEnv()
         env.reset(options={"spec": spec})
         attrs = json.loads(env.world.actor_attributes_json())
         assert attrs[spec["target"]]["phrase"] == spec["phrase"]
         others = [a for i, a in enumerate(attrs) if i != spec["target"]]
-        with_lookalike += any(a["phrase"] == spec["phrase"] for a in others)
-    assert with_lookalike <= 5, f"{with_lookalike} of 15 episodes have a look-alike"
+        count += any(a["phrase"] == spec["phrase"] for a in others)
+    return count
+
+
+def test_lookalikes_are_rare_only_under_suppression():
+    # The paper's random distractors often share the target's phrase; ours suppress them.
+    distinct, random = _episodes_with_lookalikes("distinct"), _episodes_with_lookalikes("random")
+    assert distinct <= 5, f"{distinct} of 15 episodes have a look-alike"
+    assert random > distinct + 3, (random, distinct)

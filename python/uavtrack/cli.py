@@ -11,9 +11,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .errors import PolicyRuntimeError, UavTrackError
+from .errors import InvalidParameterError, PolicyRuntimeError, UavTrackError
+from .protocol import CHOICES, PRESETS, describe, resolve_protocol
 from .scoring import BUILTIN_POLICIES, run_builtin, summarize
-from .specs import DISTANCES, TARGET_TYPES, episode_grid, resolve_towns
+from .specs import DISTANCES, TARGET_TYPES, resolve_towns
 from .suites import SUITES
 from .tables import overall_table
 
@@ -55,19 +56,69 @@ def _run_policy(
     return results
 
 
+def _protocol_args(p: argparse.ArgumentParser) -> None:
+    """The protocol options shared by evaluate and run-expert (docs/PROTOCOL.md)."""
+    g = p.add_argument_group("protocol", "the paper's readings that change scores")
+    g.add_argument("--protocol", default="default", choices=PRESETS, help="preset (default)")
+    g.add_argument("--fov", choices=CHOICES["fov"], help="target centre or whole box in view")
+    g.add_argument(
+        "--d-min",
+        dest="d_min",
+        type=_d_min,
+        help="lower distance bound: metres for every category, 'nested' or 'banded'",
+    )
+    g.add_argument("--start", choices=("metres", "legacy"), help="start-table reading")
+    g.add_argument("--distractors", choices=CHOICES["distractors"])
+    g.add_argument("--collisions", choices=CHOICES["collisions"])
+    g.add_argument("--state", choices=CHOICES["state"], help="S_t per control step or tick")
+    g.add_argument("--horizon", type=int, help="steps of a successful episode (paper: 500)")
+    g.add_argument("--tolerance", type=int, help="untracked steps that are fatal (paper: 15)")
+
+
+def _d_min(text: str) -> str | float:
+    if text in ("nested", "banded"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid d_min {text!r}; expected metres, 'nested' or 'banded'"
+        ) from None
+
+
+def _protocol(args: argparse.Namespace) -> dict[str, Any]:
+    """The protocol that the command line asks for."""
+    fields = ("fov", "d_min", "start", "distractors", "collisions", "state", "horizon")
+    overrides = {f: getattr(args, f) for f in (*fields, "tolerance")}
+    return resolve_protocol(args.protocol, **overrides)
+
+
 def cmd_run_expert(args: argparse.Namespace) -> int:
-    """Runs built-in policies over a grid of episodes and prints SR / ATF per cell."""
-    groups = {"seen": resolve_towns("seen"), "unseen": resolve_towns("unseen")}
-    if args.towns not in ("seen", "unseen", "all", "seen,unseen"):
-        groups = {"custom": resolve_towns(args.towns)}
-    elif args.towns in ("seen", "unseen"):
-        groups = {args.towns: groups[args.towns]}
+    """Runs built-in policies over the seen and unseen suites and prints SR / ATF per cell."""
+    from .suites import build_suite
+
+    suites = {"seen": ("seen",), "unseen": ("unseen",), "all": ("seen", "unseen")}
+    if args.towns not in suites:
+        raise InvalidParameterError(
+            f"invalid --towns {args.towns!r}; expected seen, unseen or all "
+            "(uavtrack evaluate --towns selects single towns)"
+        )
+    protocol = _protocol(args)
     out = Path(args.out) if args.out else None
     if out:
         out.mkdir(parents=True, exist_ok=True)
-    report: dict[str, Any] = {}
-    for label, towns in groups.items():
-        specs = episode_grid(towns, args.targets, args.distances, args.episodes_per_cell, args.seed)
+    report: dict[str, Any] = {"protocol": protocol}
+    for label in suites[args.towns]:
+        episodes = build_suite(
+            label,
+            targets=args.targets,
+            distances=args.distances,
+            episodes_per_cell=args.episodes_per_cell,
+            seed=args.seed,
+            protocol=protocol,
+        )
+        specs = [e.spec for e in episodes]
+        towns = sorted({s["town"] for s in specs})
         for policy in args.policies:
             t1 = time.perf_counter()
             results = _run_policy(specs, policy, args.threads, not args.no_progress, out)
@@ -81,6 +132,7 @@ def cmd_run_expert(args: argparse.Namespace) -> int:
             )
             table = overall_table([(policy, summary)], policy, label, args.targets, args.distances)
             print("\n".join(table.markdown().splitlines()[2:]))
+    print(f"\n{describe(protocol)}")
     if out:
         (out / "summary.json").write_text(json.dumps(report, indent=2))
         print(f"\nwrote {out / 'summary.json'}")
@@ -158,6 +210,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         warmup=args.warmup,
         videos=args.videos,
         progress=not args.no_progress,
+        protocol=_protocol(args),
     )
     s = results.summary
     t = s.get("throughput") or {}
@@ -234,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run-expert", help="run the expert / hover baselines and print SR, ATF")
-    r.add_argument("--towns", default="all", help="seen, unseen, all, or a comma list of towns")
+    r.add_argument("--towns", default="all", help="the suites' towns: seen, unseen or all")
     r.add_argument(
         "--policies",
         default=["expert", "hover"],
@@ -252,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--threads", type=int, default=0, help="worker threads (0 = all cores)")
     r.add_argument("--out", help="directory for episodes.jsonl and summary.json")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _protocol_args(r)
     r.set_defaults(func=cmd_run_expert)
 
     v = sub.add_parser("render", help="write the camera view of an episode start as a PNG")
@@ -290,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--warmup", type=int, default=10, help="steps left out of the latency stats")
     e.add_argument("--videos", type=int, default=0, help="record the first N episodes as GIFs")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _protocol_args(e)
     e.set_defaults(func=cmd_evaluate)
 
     rp = sub.add_parser("report", help="set several runs side by side in the paper's tables")

@@ -22,6 +22,15 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+from .protocol import (
+    ACTION_DIM,
+    CHUNK_LEN,
+    HISTORY_FRAMES,
+    POLICY_FRAME,
+    STATE_DIM,
+    TARGET_POSE_DIM,
+)
+
 CONTRACT_VERSION = "1"
 META_CONTRACT, META_TOKENIZER, META_NAME = (
     "uavtrack.contract",
@@ -31,16 +40,16 @@ META_CONTRACT, META_TOKENIZER, META_NAME = (
 
 # name -> (onnxruntime type, dims); "B" must be dynamic, "L" may be anything.
 INPUTS: dict[str, tuple[str, tuple[Any, ...]]] = {
-    "images": ("tensor(uint8)", ("B", 4, 224, 224, 3)),
-    "state": ("tensor(float)", ("B", 4)),
+    "images": ("tensor(uint8)", ("B", HISTORY_FRAMES, POLICY_FRAME, POLICY_FRAME, 3)),
+    "state": ("tensor(float)", ("B", STATE_DIM)),
     "instruction_ids": ("tensor(int64)", ("B", "L")),
     "instruction_mask": ("tensor(int64)", ("B", "L")),
-    "noise": ("tensor(float)", ("B", 25, 4)),
+    "noise": ("tensor(float)", ("B", CHUNK_LEN, ACTION_DIM)),
 }
 OPTIONAL_INPUTS: frozenset[str] = frozenset({"noise"})
 OUTPUTS: dict[str, tuple[str, tuple[Any, ...]]] = {
-    "actions": ("tensor(float)", ("B", 25, 4)),
-    "target_pose": ("tensor(float)", ("B", 4)),
+    "actions": ("tensor(float)", ("B", CHUNK_LEN, ACTION_DIM)),
+    "target_pose": ("tensor(float)", ("B", TARGET_POSE_DIM)),
 }
 OPTIONAL_OUTPUTS: frozenset[str] = frozenset({"target_pose"})
 _TYPE_NAMES = {"tensor(uint8)": "uint8", "tensor(float)": "float32", "tensor(int64)": "int64"}

@@ -16,10 +16,28 @@ from gymnasium import spaces
 
 from . import _core
 from .errors import EpisodeNotRunningError, InvalidActionError, InvalidParameterError
+from .protocol import (
+    CHUNK_LEN,
+    HISTORY_FRAMES,
+    MAX_HORIZONTAL_STEP_M,
+    MAX_VERTICAL_STEP_M,
+    MAX_YAW_STEP_DEG,
+    POLICY_FRAME,
+    STATE_DIM,
+    TARGET_POSE_DIM,
+    TICKS_PER_STEP,
+)
 from .specs import DISTANCES, TARGET_TYPES, Spec, sample_spec, spec_to_json
 
-CHUNK_LEN: int = _core.CHUNK_LEN
-_MAX_STEP = np.array([1.35, 1.35, 0.35, np.deg2rad(3.5)], dtype=np.float32)
+_MAX_STEP = np.array(
+    [
+        MAX_HORIZONTAL_STEP_M,
+        MAX_HORIZONTAL_STEP_M,
+        MAX_VERTICAL_STEP_M,
+        np.deg2rad(MAX_YAW_STEP_DEG),
+    ],
+    dtype=np.float32,
+)
 
 
 def action_space() -> spaces.Box:
@@ -32,7 +50,7 @@ def action_space() -> spaces.Box:
     return spaces.Box(low=-reach, high=reach, dtype=np.float32)
 
 
-IMAGES_SHAPE: tuple[int, int, int, int] = (4, 224, 224, 3)
+IMAGES_SHAPE: tuple[int, int, int, int] = (HISTORY_FRAMES, POLICY_FRAME, POLICY_FRAME, 3)
 
 
 def observation_space(images: bool = True) -> spaces.Dict:
@@ -42,8 +60,8 @@ def observation_space(images: bool = True) -> spaces.Dict:
     """
     big = np.float32(1e4)
     parts: dict[str, spaces.Space] = {
-        "state": spaces.Box(-big, big, shape=(4,), dtype=np.float32),
-        "target_pose": spaces.Box(-big, big, shape=(4,), dtype=np.float32),
+        "state": spaces.Box(-big, big, shape=(STATE_DIM,), dtype=np.float32),
+        "target_pose": spaces.Box(-big, big, shape=(TARGET_POSE_DIM,), dtype=np.float32),
     }
     if images:
         parts["images"] = spaces.Box(0, 255, shape=IMAGES_SHAPE, dtype=np.uint8)
@@ -104,7 +122,7 @@ class TrackingEnv(gym.Env):
         towns: Sequence[str] = ("Town05",),
         target_types: Sequence[str] = TARGET_TYPES,
         distances: Sequence[str] = DISTANCES,
-        ticks_per_step: int = 5,
+        ticks_per_step: int = TICKS_PER_STEP,
         images: bool = True,
         antialias: bool = False,
         **spec_options: Any,
@@ -212,7 +230,7 @@ class VecEnv:
         self,
         specs: Sequence[Spec | str],
         threads: int = 0,
-        ticks_per_step: int = 5,
+        ticks_per_step: int = TICKS_PER_STEP,
         images: bool = False,
     ):
         if len(specs) == 0:

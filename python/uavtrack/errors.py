@@ -65,6 +65,10 @@ class RunExistsError(UavTrackError, ValueError):
     """A results directory that already holds episodes of another or an unresumed run."""
 
 
+class ProtocolMismatchError(UavTrackError, ValueError):
+    """Runs of different protocols mixed: a resume under another protocol, or a report."""
+
+
 class InternalError(UavTrackError, RuntimeError):
     """A bug inside uavtrack's core, caught before it could crash Python."""
 
@@ -78,6 +82,7 @@ __all__ = [
     "PolicyError",
     "PolicyLoadError",
     "PolicyRuntimeError",
+    "ProtocolMismatchError",
     "RunExistsError",
     "SamplingError",
     "SpecError",

@@ -16,16 +16,22 @@ import os
 import platform
 import re
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import _core
-from .errors import InvalidParameterError, PolicyRuntimeError, RunExistsError
+from .errors import (
+    InvalidParameterError,
+    PolicyRuntimeError,
+    ProtocolMismatchError,
+    RunExistsError,
+)
 from .plots import EpisodeVideo, cell_chart, latency_histogram
 from .policy import BuiltinPolicy, OnnxPolicy, Policy, load_policy, pad_tokens
+from .protocol import CHUNK_LEN, TICKS_PER_STEP, protocol_label, resolve_protocol
 from .results import (
     EPISODES,
     LATENCY,
@@ -38,7 +44,6 @@ from .results import (
 )
 from .suites import Episode, build_suite
 
-TICKS_PER_STEP = 5
 DEFAULT_WARMUP = 10
 _NOISE_KEY = 0x6E6F697365  # "noise": the episode's noise stream is apart from the world's
 
@@ -84,7 +89,9 @@ class _Episode:
             self.warmup += 1
 
     def draw_noise(self) -> np.ndarray | None:
-        return None if self.noise is None else self.noise.standard_normal((25, 4), np.float32)
+        return (
+            None if self.noise is None else self.noise.standard_normal((CHUNK_LEN, 4), np.float32)
+        )
 
     def finish(self, result: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
         ep = self.ep
@@ -179,7 +186,7 @@ def _run_batched(
     )
     slots: list[_Episode | None] = [_Episode(e, policy, n) for e in first]
     obs = vec.observation()
-    actions = np.zeros((n, 25, 4), dtype=np.float32)
+    actions = np.zeros((n, CHUNK_LEN, 4), dtype=np.float32)
     while any(s is not None for s in slots):
         done = obs["done"]
         running = [i for i, s in enumerate(slots) if s is not None and not done[i]]
@@ -262,6 +269,14 @@ def _open_run(run_dir: Path, run: dict[str, Any], resume: bool) -> list[dict[str
             "continue it, --overwrite to replace it, or choose another --run name"
         )
     old = json.loads((run_dir / RUN).read_text())
+    if old.get("protocol") != run["protocol"]:
+        before = old.get("protocol_label", "an unrecorded protocol (written before protocols)")
+        raise ProtocolMismatchError(
+            f"cannot resume {run_dir}: it was run under protocol {before}, this evaluation "
+            f"asks for {run['protocol_label']}"
+            + (" with other readings" if before == run["protocol_label"] else "")
+            + "; resume with the same --protocol and options, or choose another --run name"
+        )
     for field in ("suite", "keys", "seed", "options"):
         if old.get(field) != run.get(field):
             raise RunExistsError(
@@ -297,7 +312,8 @@ def evaluate(
     warmup: int = DEFAULT_WARMUP,
     videos: int = 0,
     progress: bool = True,
-    **spec_options: Any,
+    protocol: str | Mapping[str, Any] | None = None,
+    **protocol_overrides: Any,
 ) -> EvaluationResults:
     """Evaluates a policy on a suite; writes the run to ``out/run`` and returns its results.
 
@@ -321,7 +337,10 @@ def evaluate(
         warmup: Leading steps of this process whose timings are left out of the latency stats.
         videos: Record the first `videos` episodes run as GIFs in ``videos/`` (latency mode).
         progress: Show a progress bar with live SR and ATF.
-        **spec_options: Passed to the sampler (horizon, tolerance, d_min).
+        protocol: ``"default"``, ``"strict"`` or a protocol dict (:mod:`uavtrack.protocol`);
+            recorded in ``run.json`` and ``summary.json``.
+        **protocol_overrides: Readings changed on top of `protocol` (``fov``, ``d_min``,
+            ``start``, ``distractors``, ``collisions``, ``state``, ``horizon``, ...).
 
     Returns:
         The run's :class:`EvaluationResults` (also written to ``summary.json`` and ``tables/``).
@@ -339,6 +358,7 @@ def evaluate(
             f"invalid videos {videos!r} with batch {batch}; expected a count >= 0, and "
             "videos only in latency mode (batch 1)"
         )
+    resolved = resolve_protocol(protocol, **protocol_overrides)
     loaded = load_policy(policy, device=device, threads=threads)
     episodes = build_suite(
         suite,
@@ -348,7 +368,7 @@ def evaluate(
         episodes_per_cell=episodes_per_cell,
         quick=quick,
         seed=seed,
-        **spec_options,
+        protocol=resolved,
     )
     default = re.sub(r"[^A-Za-z0-9._-]+", "_", loaded.name) + f"-{suite}" + ("-quick" * quick)
     name = run or default
@@ -357,11 +377,12 @@ def evaluate(
         "policy": _policy_info(loaded),
         "suite": suite,
         "seed": seed,
+        "protocol": resolved,
+        "protocol_label": protocol_label(resolved),
         "options": {
             "towns": sorted({e.spec["town"] for e in episodes}),
             "quick": quick,
             "episodes_per_cell": episodes_per_cell,
-            "spec_options": spec_options,
         },
         "keys": [e.key for e in episodes],
         "batch": batch,

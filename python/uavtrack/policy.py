@@ -16,9 +16,10 @@ import numpy as np
 
 from .contract import META_NAME, META_TOKENIZER, check_session, load_tokenizer
 from .errors import InvalidParameterError, PolicyContractError, PolicyLoadError, PolicyRuntimeError
+from .protocol import ACTION_DIM, CHUNK_LEN, TARGET_POSE_DIM
 from .scoring import BUILTIN_POLICIES
 
-CHUNK_SHAPE = (25, 4)
+CHUNK_SHAPE = (CHUNK_LEN, ACTION_DIM)
 # Execution providers per device name, best first; the CPU provider is always the fallback.
 DEVICES: dict[str, tuple[str, ...]] = {
     "cpu": ("CPUExecutionProvider",),
@@ -188,10 +189,10 @@ class OnnxPolicy:
                 f"expected float32 {[batch, *CHUNK_SHAPE]}"
             )
         pose = out[1] if self.has_target_pose else None
-        if pose is not None and pose.shape != (batch, 4):
+        if pose is not None and pose.shape != (batch, TARGET_POSE_DIM):
             raise PolicyRuntimeError(
                 f"policy {self.name!r} returned target_pose {list(pose.shape)}; "
-                f"expected {[batch, 4]}"
+                f"expected {[batch, TARGET_POSE_DIM]}"
             )
         return actions, pose, elapsed
 

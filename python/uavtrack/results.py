@@ -19,8 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InvalidParameterError
+from .errors import InvalidParameterError, ProtocolMismatchError
 from .prompts import GROUPS
+from .protocol import describe
 from .scoring import aggregate_groups, summarize
 from .specs import TARGET_TYPES
 from .tables import (
@@ -152,7 +153,13 @@ def build_summary(
     Every aggregate carries its 95% intervals (``sr_ci``, ``atf_ci``; see
     :func:`uavtrack.summarize`), the zero-shot groups' included.
     """
-    summary: dict[str, Any] = {"policy": run["policy"], "suite": run["suite"], "run": run}
+    summary: dict[str, Any] = {
+        "policy": run["policy"],
+        "suite": run["suite"],
+        "protocol": run.get("protocol"),
+        "protocol_label": run.get("protocol_label"),
+        "run": run,
+    }
     summary |= summarize(episodes) if episodes else {"overall": {}, "by_cell": {}, "by_town": {}}
     # The core keys town x cell as "town/target/distance"; the tables want {town: {cell: ...}}.
     by_town_cell: dict[str, dict[str, Any]] = {}
@@ -180,8 +187,43 @@ def _distinct(runs: Sequence[tuple[str, dict[str, Any]]], key: str) -> list[tupl
     return [(f"{m} [{s['suite']}]" if names.count(m) > 1 else m, s) for m, s in sel]
 
 
+def common_protocol(runs: Sequence[tuple[str, dict[str, Any]]]) -> dict[str, Any] | None:
+    """The one protocol of the runs that record one (the paper's rows record none).
+
+    Raises:
+        ProtocolMismatchError: two runs were scored under different protocols.
+    """
+    seen: dict[str, tuple[str, dict[str, Any]]] = {}
+    for name, s in runs:
+        if s.get("protocol") is not None:
+            seen.setdefault(json.dumps(s["protocol"], sort_keys=True), (name, s))
+    if len(seen) > 1:
+        listed = "; ".join(f"{n} under {s.get('protocol_label')}" for n, s in seen.values())
+        raise ProtocolMismatchError(
+            f"cannot set runs of different protocols side by side ({listed}); report runs of "
+            "one protocol at a time"
+        )
+    return next(iter(seen.values()))[1]["protocol"] if seen else None
+
+
 def summary_tables(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[Table]:
-    """Every table of one or several runs (models side by side, as in the paper)."""
+    """Every table of one or several runs (models side by side, as in the paper).
+
+    Each table notes the protocol that produced it.
+
+    Raises:
+        ProtocolMismatchError: the runs were scored under different protocols.
+    """
+    protocol = common_protocol(runs)
+    tables = _tables(runs)
+    if protocol is not None:
+        line = describe(protocol)
+        for t in tables:
+            t.note = f"{t.note}\n\n{line}" if t.note else line
+    return tables
+
+
+def _tables(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[Table]:
     label = {"seen": "seen maps", "unseen": "unseen maps", "zero-shot": "zero-shot prompts"}
     tables = []
     for suite in label:

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from . import _core
+from .protocol import resolve_protocol
 
 TARGET_TYPES: tuple[str, ...] = ("vehicle", "pedestrian")
 DISTANCES: tuple[str, ...] = ("close", "suitable", "far")
@@ -23,12 +24,9 @@ def sample_spec(
     target_type: str,
     distance: str,
     *,
-    generic_phrase: float = 0.1,
-    lookalike_keep: float = 0.15,
-    horizon: int = 500,
-    tolerance: int = 15,
-    d_min: float = 0.0,
+    protocol: str | Mapping[str, Any] | None = None,
     phrase: str | None = None,
+    **overrides: Any,
 ) -> Spec:
     """Samples one episode: target, instruction, start pose and weather, deterministic in `seed`.
 
@@ -37,14 +35,13 @@ def sample_spec(
         seed: Episode seed; the same seed gives the same episode bit for bit.
         target_type: ``"vehicle"`` or ``"pedestrian"``.
         distance: ``"close"``, ``"suitable"`` or ``"far"``.
-        generic_phrase: Probability of a plain "vehicle" / "pedestrian" instruction.
-        lookalike_keep: Probability that a distractor sharing the target's phrase keeps it.
-        horizon: Steps of a successful episode (the paper's appendix: 500).
-        tolerance: Consecutive untracked steps that make a fatal failure (15).
-        d_min: Lower bound of the tracking distance range in metres.
+        protocol: A preset name (``"default"``, ``"strict"``) or a protocol dict; the spec
+            records it (see :mod:`uavtrack.protocol`).
         phrase: Ask for a target with this attribute phrase (a seen phrase, for example
             ``"red bicycle"``; a plain ``"vehicle"`` or ``"pedestrian"`` takes any actor of
             the type). An episode without such an actor is a :class:`SamplingError`.
+        **overrides: Protocol readings changed on top of `protocol` (``horizon``,
+            ``tolerance``, ``d_min``, ``fov``, ``generic_phrase``, ...).
 
     Returns:
         The spec as a JSON-compatible dict.
@@ -54,17 +51,9 @@ def sample_spec(
         InvalidParameterError: another argument is out of range.
         SamplingError: no valid start pose (or no actor with `phrase`) could be found.
     """
+    resolved = resolve_protocol(protocol, **overrides)
     text = _core.sample_spec(
-        town,
-        int(seed),
-        target_type,
-        distance,
-        generic_phrase=generic_phrase,
-        lookalike_keep=lookalike_keep,
-        horizon=horizon,
-        tolerance=tolerance,
-        d_min=d_min,
-        phrase=phrase,
+        town, int(seed), target_type, distance, protocol=json.dumps(resolved), phrase=phrase
     )
     return json.loads(text)
 
@@ -104,33 +93,76 @@ def resolve_towns(towns: str | Iterable[str]) -> list[str]:
     return out
 
 
+def standard_cells() -> list[dict[str, Any]]:
+    """The six (target type, distance) cells of the paper's tables, vehicles first."""
+    return [
+        {"target_type": t, "distance": d, "phrase": None, "label": f"{t}/{d}"}
+        for t in TARGET_TYPES
+        for d in DISTANCES
+    ]
+
+
+def grid_episodes(
+    suite: str,
+    towns: Sequence[str],
+    cells: Sequence[Mapping[str, Any]],
+    episodes_per_cell: int,
+    seed: int = 0,
+    protocol: Mapping[str, Any] | None = None,
+    *,
+    keep_towns: Sequence[str] | None = None,
+    keep_cells: Sequence[int] | None = None,
+) -> list[dict[str, Any]]:
+    """The core's grid of a suite: ``{key, town, cell, index, spec}`` per episode, in order.
+
+    An episode is defined by (suite, town, cell, index, seed) alone, so `keep_towns` and
+    `keep_cells` select a subset of exactly the same episodes (see ``suite.rs`` in the core).
+    """
+    from .errors import InvalidParameterError
+
+    if isinstance(episodes_per_cell, bool) or not isinstance(episodes_per_cell, int):
+        raise InvalidParameterError(
+            f"invalid episodes_per_cell {episodes_per_cell!r}; expected an integer >= 1"
+        )
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise InvalidParameterError(f"invalid seed {seed!r}; expected an integer in [0, 2^63)")
+    text = _core.build_suite(
+        suite,
+        list(towns),
+        json.dumps(list(cells)),
+        episodes_per_cell,
+        seed,
+        json.dumps(resolve_protocol(protocol)),
+        None if keep_towns is None else list(keep_towns),
+        None if keep_cells is None else list(keep_cells),
+    )
+    return json.loads(text)
+
+
 def episode_grid(
     towns: Sequence[str],
     targets: Sequence[str] = TARGET_TYPES,
     distances: Sequence[str] = DISTANCES,
     episodes_per_cell: int = 20,
     seed: int = 0,
-    **options: Any,
+    *,
+    suite: str = "grid",
+    protocol: str | Mapping[str, Any] | None = None,
+    **overrides: Any,
 ) -> list[Spec]:
     """A deterministic list of episodes, `episodes_per_cell` per (target, distance) cell.
 
     The episodes of a cell are spread round-robin over `towns`, each cell starting one town
-    further, so that even a few episodes per cell visit every town.
-
-    Episode ``k`` of cell ``c`` gets seed ``seed * 1_000_000 + c * 10_000 + k``, so adding
-    towns or cells never changes the other episodes.
+    further, so that even a few episodes per cell visit every town. `targets` and `distances`
+    select cells of the full grid without changing its episodes; the seen and unseen suites
+    are this grid with ``suite="seen"`` / ``"unseen"`` over their towns.
     """
-    from .errors import InvalidParameterError
-
-    if episodes_per_cell < 1:
-        raise InvalidParameterError(
-            f"invalid episodes_per_cell: got {episodes_per_cell}; expected an integer >= 1"
-        )
-    specs: list[Spec] = []
-    for c, (target, distance) in enumerate((t, d) for t in targets for d in distances):
-        for k in range(episodes_per_cell):
-            town = towns[(c + k) % len(towns)]
-            specs.append(
-                sample_spec(town, seed * 1_000_000 + c * 10_000 + k, target, distance, **options)
-            )
-    return specs
+    cells = standard_cells()
+    keep = [
+        i for i, c in enumerate(cells) if c["target_type"] in targets and c["distance"] in distances
+    ]
+    resolved = resolve_protocol(protocol, **overrides)
+    episodes = grid_episodes(
+        suite, resolve_towns(list(towns)), cells, episodes_per_cell, seed, resolved, keep_cells=keep
+    )
+    return [e["spec"] for e in episodes]

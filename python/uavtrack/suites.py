@@ -6,21 +6,30 @@
   distance changed (the prompt-sensitivity analysis). Each prompt's episode is one whose
   target matches the prompt's base attribute and distance; the policy is given the unseen text.
 
-The seen and unseen suites are :func:`uavtrack.episode_grid`: ``episodes_per_cell`` episodes per
-(target, distance) cell spread round-robin over the towns. The zero-shot suite has
-``episodes_per_cell`` episodes per prompt, also round-robin over the towns.
+Every suite is the core's grid (``suite.rs``): ``episodes_per_cell`` episodes per cell (a
+(target, distance) cell, or a zero-shot prompt) spread round-robin over the suite's towns. An
+episode is defined by (suite, town, cell, index, seed) alone, so filters by town, target type,
+distance or episode count select a subset of exactly the episodes of the full suite.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from .errors import InvalidParameterError, SamplingError
+from .errors import InvalidParameterError
 from .prompts import zero_shot_prompts
-from .specs import DISTANCES, SEEN_TOWNS, TARGET_TYPES, UNSEEN_TOWNS, episode_grid, sample_spec
+from .protocol import resolve_protocol
+from .specs import (
+    DISTANCES,
+    SEEN_TOWNS,
+    TARGET_TYPES,
+    UNSEEN_TOWNS,
+    grid_episodes,
+    standard_cells,
+)
 
 SUITES: tuple[str, ...] = ("seen", "unseen", "zero-shot")
 DEFAULT_TOWNS: dict[str, tuple[str, ...]] = {
@@ -31,8 +40,6 @@ DEFAULT_TOWNS: dict[str, tuple[str, ...]] = {
 DEFAULT_EPISODES_PER_CELL: dict[str, int] = {"seen": 20, "unseen": 20, "zero-shot": 5}
 # --quick: every cell (or prompt) still runs, with the paper's 500-step horizon.
 QUICK_EPISODES_PER_CELL: dict[str, int] = {"seen": 2, "unseen": 2, "zero-shot": 1}
-# Zero-shot episodes search seeds for an episode with the prompt's target attribute.
-_SEED_TRIES = 10_000
 
 
 @dataclass(frozen=True)
@@ -40,7 +47,8 @@ class Episode:
     """One episode of a suite.
 
     Attributes:
-        key: Stable identity within the suite (``"seen/00012"``); results and resume use it.
+        key: Stable identity (``"seen/Town05/vehicle/close/0003"``, ``suite/town/cell/index``);
+            results and resume use it.
         suite: The suite's name.
         group: The zero-shot substitution group (empty for the seen and unseen suites).
         base_prompt: The seen prompt the instruction derives from (the instruction itself
@@ -78,46 +86,22 @@ def _check(items: Sequence[str], allowed: Sequence[str], what: str) -> list[str]
     return list(items)
 
 
-def _zero_shot(
-    towns: Sequence[str],
-    targets: Sequence[str],
-    distances: Sequence[str],
-    per_prompt: int,
-    seed: int,
-    options: dict[str, Any],
-) -> list[Episode]:
-    out = []
-    for row, prompt in enumerate(zero_shot_prompts()):
-        if prompt.target_type not in targets or prompt.distance not in distances:
-            continue
-        for k in range(per_prompt):
-            town = towns[(row + k) % len(towns)]
-            base = seed * 10**12 + row * 10**8 + k * 10**4
-            for attempt in range(_SEED_TRIES):
-                try:
-                    spec = sample_spec(
-                        town,
-                        base + attempt,
-                        prompt.target_type,
-                        prompt.distance,
-                        phrase=prompt.phrase,
-                        **options,
-                    )
-                    break
-                except SamplingError:
-                    continue
-            else:
-                raise SamplingError(
-                    f"no episode in {town} has a {prompt.phrase} with a valid start after "
-                    f"{_SEED_TRIES} seeds (zero-shot prompt {row}: {prompt.text!r})"
-                )
-            spec["instruction"] = prompt.text
-            out.append(
-                Episode(
-                    f"zero-shot/{row:02d}/{k:03d}", "zero-shot", prompt.group, prompt.base, spec
-                )
-            )
-    return out
+def _zero_shot_cells() -> list[dict[str, Any]]:
+    """One cell per zero-shot prompt: episodes whose target has the prompt's base attribute."""
+    return [
+        {
+            "target_type": p.target_type,
+            "distance": p.distance,
+            "phrase": p.phrase,
+            "label": f"p{row:02d}",
+        }
+        for row, p in enumerate(zero_shot_prompts())
+    ]
+
+
+def suite_cells(suite: str) -> list[dict[str, Any]]:
+    """The canonical cells of a suite, in order."""
+    return _zero_shot_cells() if suite == "zero-shot" else standard_cells()
 
 
 def build_suite(
@@ -129,29 +113,43 @@ def build_suite(
     episodes_per_cell: int | None = None,
     quick: bool = False,
     seed: int = 0,
-    **options: Any,
+    protocol: str | Mapping[str, Any] | None = None,
+    **overrides: Any,
 ) -> list[Episode]:
-    """The deterministic episode list of a suite.
+    """The deterministic episode list of a suite, or the subset that the filters select.
 
     Args:
         suite: ``"seen"``, ``"unseen"`` or ``"zero-shot"``.
-        towns: Override the suite's towns.
+        towns: Keep only these of the suite's towns.
         targets: Target types to keep (default both).
         distances: Distance categories to keep (default all three).
-        episodes_per_cell: Episodes per (target, distance) cell, or per prompt for zero-shot.
+        episodes_per_cell: Episodes per (target, distance) cell of the full suite, or per
+            prompt for zero-shot; with `towns`, only those towns' share of them is kept.
         quick: The quick preset: 2 episodes per cell (1 per prompt for zero-shot).
         seed: The suite seed; the same seed gives the same episodes, bit for bit.
-        **options: Passed to :func:`uavtrack.sample_spec` (horizon, tolerance, d_min, ...).
+        protocol: A preset name or protocol dict (see :mod:`uavtrack.protocol`).
+        **overrides: Protocol readings changed on top of `protocol` (horizon, d_min, fov, ...).
 
     Raises:
-        InvalidParameterError: an unknown suite, target, distance, or a count below 1.
+        InvalidParameterError: an unknown suite, target, distance, a town outside the suite,
+            or a count out of range.
         UnknownTownError: an unknown town.
     """
     from .specs import resolve_towns
 
     if suite not in SUITES:
         raise InvalidParameterError(f"unknown suite {suite!r}; expected one of {', '.join(SUITES)}")
-    town_list = resolve_towns(list(towns) if towns is not None else list(DEFAULT_TOWNS[suite]))
+    suite_towns = list(DEFAULT_TOWNS[suite])
+    keep_towns = None
+    if towns is not None:
+        keep_towns = resolve_towns(towns if isinstance(towns, str) else list(towns))
+        outside = [t for t in keep_towns if t not in suite_towns]
+        if outside:
+            raise InvalidParameterError(
+                f"town {', '.join(outside)} is not a town of the {suite} suite; expected "
+                f"some of {', '.join(suite_towns)}"
+                + (" (the unseen towns are the unseen suite)" if suite != "unseen" else "")
+            )
     target_list = _check(list(targets or TARGET_TYPES), TARGET_TYPES, "targets")
     distance_list = _check(list(distances or DISTANCES), DISTANCES, "distances")
     if episodes_per_cell is None:
@@ -160,9 +158,29 @@ def build_suite(
         raise InvalidParameterError(
             f"invalid episodes_per_cell {episodes_per_cell!r}; expected an integer in [1, 10000]"
         )
-    if suite == "zero-shot":
-        return _zero_shot(town_list, target_list, distance_list, episodes_per_cell, seed, options)
-    specs = episode_grid(town_list, target_list, distance_list, episodes_per_cell, seed, **options)
-    return [
-        Episode(f"{suite}/{i:05d}", suite, "", s["instruction"], s) for i, s in enumerate(specs)
+    cells = suite_cells(suite)
+    keep_cells = [
+        i
+        for i, c in enumerate(cells)
+        if c["target_type"] in target_list and c["distance"] in distance_list
     ]
+    prompts = zero_shot_prompts()
+    episodes = []
+    for e in grid_episodes(
+        suite,
+        suite_towns,
+        cells,
+        episodes_per_cell,
+        seed,
+        resolve_protocol(protocol, **overrides),
+        keep_towns=keep_towns,
+        keep_cells=keep_cells,
+    ):
+        spec = e["spec"]
+        if suite == "zero-shot":
+            prompt = prompts[e["cell"]]
+            spec["instruction"] = prompt.text
+            episodes.append(Episode(e["key"], suite, prompt.group, prompt.base, spec))
+        else:
+            episodes.append(Episode(e["key"], suite, "", spec["instruction"], spec))
+    return episodes

@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from .protocol import PAPER_LATENCY_S
 from .specs import DISTANCES, TARGET_TYPES
 
 FORMATS: tuple[str, ...] = ("md", "csv", "tex")
-PAPER_LATENCY_S = 0.0571
 _LABEL = {"vehicle": "Veh.", "pedestrian": "Ped."}
 _TEX_ESCAPES = {"&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$"}
 INTERVAL_NOTE = (

@@ -457,8 +457,10 @@ mod tests {
             p.validate().unwrap();
             assert_eq!(p.label(), name);
         }
-        let mut custom = Protocol::default();
-        custom.fov = FovRule::Box;
+        let custom = Protocol {
+            fov: FovRule::Box,
+            ..Protocol::default()
+        };
         assert_eq!(custom.label(), "custom");
         assert!(Protocol::preset("lenient").is_err());
     }
@@ -479,8 +481,10 @@ mod tests {
 
     #[test]
     fn a_floor_at_or_above_the_bound_is_refused() {
-        let mut p = Protocol::default();
-        p.d_min = DistanceFloors::uniform(10.0);
+        let p = Protocol {
+            d_min: DistanceFloors::uniform(10.0),
+            ..Protocol::default()
+        };
         let e = p.validate().unwrap_err().to_string();
         assert!(e.contains("d_min.pedestrian.close"), "{e}");
     }

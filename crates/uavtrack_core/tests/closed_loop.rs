@@ -143,7 +143,7 @@ fn fly_into_a_building(rule: CollisionRule, tolerance: u32) -> (World, [[f32; 4]
     spec.protocol.collisions = rule;
     spec.protocol.tolerance = tolerance;
     spec.protocol.horizon = 1000;
-    let mut w = World::new(spec, WorldConfig::default()).unwrap();
+    let w = World::new(spec, WorldConfig::default()).unwrap();
     let p = w.uav.pose;
     let nearest = w
         .town
