@@ -115,10 +115,12 @@ def time_pybullet(p, uav, movers, width: int, height: int, frames: int) -> float
 
 def closed_loop(images: bool, steps: int = 30, n: int = 16) -> float:
     """Expert steps per second of N worlds stepped together on 2 threads."""
-    specs = uavtrack.episode_grid(uavtrack.resolve_towns("all"), episodes_per_cell=n // 6 + 1)[:n]
-    for s in specs:
-        s["scoring"]["horizon"] = 10_000
-        s["scoring"]["tolerance"] = 10_000
+    specs = uavtrack.episode_grid(
+        uavtrack.resolve_towns("all"),
+        episodes_per_cell=n // 6 + 1,
+        horizon=10_000,
+        tolerance=10_000,
+    )[:n]
     vec = uavtrack.VecEnv(specs, threads=2, images=images)
     t0 = time.perf_counter()
     for _ in range(steps):
