@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from .protocol import HORIZON_STEPS
 from .specs import DISTANCES, TARGET_TYPES
 
 _COLORS = {"vehicle": (52, 101, 164), "pedestrian": (230, 120, 30)}
@@ -85,9 +86,7 @@ def cell_chart(summary: dict[str, Any], path: str | Path, title: str = "") -> Pa
         if "sr_ci" in c
     }
     atf_ci = {tuple(k.split("/")): tuple(c["atf_ci"]) for k, c in cells.items() if "atf_ci" in c}
-    horizon = float(
-        summary.get("run", {}).get("options", {}).get("spec_options", {}).get("horizon", 500)
-    )
+    horizon = float((summary.get("protocol") or {}).get("horizon", HORIZON_STEPS))
     draw.text((20, 12), title, fill=_INK, font=_font(18))
     _panel(draw, (70, 110, 430, 380), "Success rate (%)", 100.0, sr, "{:.0f}", sr_ci)
     _panel(draw, (520, 110, 880, 380), "Average tracked frames", horizon, atf, "{:.0f}", atf_ci)

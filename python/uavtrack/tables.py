@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from .protocol import PAPER_LATENCY_S
+from .protocol import PAPER_LATENCY_S, PAPER_LATENCY_SAMPLES
 from .specs import DISTANCES, TARGET_TYPES
 
 FORMATS: tuple[str, ...] = ("md", "csv", "tex")
@@ -367,7 +367,11 @@ def latency_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
         if "batch" in lat:
             notes.append(
                 f"{model}: batch {lat['batch']}, {lat['warmup']} warm-up steps excluded"
-                + (" (fewer than the paper's 1,200 steps)" if lat["steps"] < 1200 else "")
+                + (
+                    f" (fewer than the paper's {PAPER_LATENCY_SAMPLES:,} steps)"
+                    if lat["steps"] < PAPER_LATENCY_SAMPLES
+                    else ""
+                )
             )
     note = (
         "inference = `session.run` (or the built-in policy's call); step = observation, "

@@ -67,7 +67,7 @@ pub fn seen_phrases(target_type: TargetType) -> Vec<String> {
 
 /// The 136 seen instructions: vehicles, then pedestrians; per phrase close, suitable, long.
 pub fn seen_instructions() -> Vec<SeenInstruction> {
-    let mut out = Vec::with_capacity(136);
+    let mut out = Vec::with_capacity(crate::protocol::N_SEEN_PROMPTS);
     for target_type in [TargetType::Vehicle, TargetType::Pedestrian] {
         for phrase in seen_phrases(target_type) {
             for distance in DistanceCategory::ALL {
