@@ -107,12 +107,14 @@ impl Expert {
         let mut chunk = [[0.0f32; 4]; CHUNK_LEN];
         let mut p = *uav;
         let base = held_offset(spec, t.half);
-        let mut prev_anchor = self.anchor(town, t.pose.position(), base, limits.min_altitude);
+        let floor = spec.protocol.window(spec.target_type, spec.distance).0;
+        let mut prev_anchor =
+            self.anchor(town, t.pose.position(), base, limits.min_altitude, floor);
         let mut residual = self.residual;
         for (i, out) in chunk.iter_mut().enumerate() {
             let time = (i + 1) as f32 * dt;
             let centre = t.pose.position() + t.velocity * time;
-            let anchor = self.anchor(town, centre, base, limits.min_altitude);
+            let anchor = self.anchor(town, centre, base, limits.min_altitude, floor);
             let regression = match mode {
                 ExpertMode::Expert => TRACKING_GAIN,
                 ExpertMode::Perturbed => REGRESSION,
@@ -166,15 +168,35 @@ impl Expert {
     /// The anchor for a target centre: the held offset plus the viewpoint shift in the smoothed
     /// heading frame, kept where the camera sees the target (no steeper than
     /// [`MAX_DEPRESSION_DEG`] below the horizon) and pulled in along the line of sight where a
-    /// building or tree would hide it.
-    fn anchor(&self, town: &Town, centre: Vec3, base: Vec3, min_altitude: f32) -> Vec3 {
+    /// building or tree would hide it. Where that would come closer than the tracking
+    /// window's `floor` (the banded windows), it first looks for the same distance higher up.
+    fn anchor(&self, town: &Town, centre: Vec3, base: Vec3, min_altitude: f32, floor: f32) -> Vec3 {
         let frame = Pose4::new(centre.x, centre.y, centre.z, self.heading);
-        let mut a = frame.body_to_world(limit_depression(base + self.shift));
-        a.z = a.z.max(min_altitude + 0.2);
+        let place = |o: Vec3| {
+            let mut a = frame.body_to_world(limit_depression(o));
+            a.z = a.z.max(min_altitude + 0.2);
+            a
+        };
+        let offset = base + self.shift;
+        let mut a = place(offset);
         let ray = a - centre;
         let len = ray.length().max(1e-3);
         if let Some(hit) = town.scene.cast_ray(centre, ray, 1.0) {
             let keep = (hit.toi - 1.2 / len).max(0.15);
+            if floor > 0.0 && keep * len < floor {
+                let raised = [30.0f32, 45.0, MAX_DEPRESSION_DEG]
+                    .into_iter()
+                    .find_map(|deg| {
+                        let p = place(raise(offset, deg.to_radians()));
+                        town.scene
+                            .cast_ray(centre, p - centre, 1.0)
+                            .is_none()
+                            .then_some(p)
+                    });
+                if let Some(p) = raised {
+                    return p;
+                }
+            }
             a = centre + ray * keep;
             a.z = a.z.max(min_altitude + 0.2);
         }
@@ -198,6 +220,14 @@ fn held_offset(spec: &EpisodeSpec, half: Vec3) -> Vec3 {
     } else {
         o * (want / r)
     }
+}
+
+/// The offset turned up to `elevation` above the horizon at the same length and bearing.
+fn raise(o: Vec3, elevation: f32) -> Vec3 {
+    let h = (o.x * o.x + o.y * o.y).sqrt().max(1e-3);
+    let r = o.length();
+    let (s, c) = elevation.sin_cos();
+    Vec3::new(o.x / h * r * c, o.y / h * r * c, (r * s).max(o.z))
 }
 
 /// The steepest look-down angle the expert allows (the camera sees down to about 76 deg).
