@@ -143,7 +143,10 @@ impl InitialOffset {
             // Behind the rear face (x <= 0 in the table), above the top.
             StartOrigin::Box => (self.x * k - half.x, self.y * k, self.z * k + half.z),
         };
-        let (s, c) = self.yaw_deg.to_radians().sin_cos();
+        // The table's yaw is CARLA's (clockwise from above, y to the right): its negative
+        // "right-rear" range turns the rear offset to the right, which is -yaw in our
+        // right-handed frame (y to the left).
+        let (s, c) = (-self.yaw_deg).to_radians().sin_cos();
         Vec3::new(c * x - s * y, s * x + c * y, z)
     }
 
@@ -469,6 +472,24 @@ mod tests {
                     assert!(spec.instruction.starts_with("Track the "));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn right_rear_starts_are_on_the_targets_right() {
+        let half = Vec3::new(2.3, 0.9, 0.75);
+        for (yaw_deg, side) in [(-40.0, StartSide::RightRear), (40.0, StartSide::LeftRear)] {
+            let o = InitialOffset {
+                x: -3.0,
+                y: 0.0,
+                z: 1.0,
+                side,
+                yaw_deg,
+            };
+            let m = o.metres_in_target_frame(&StartReading::METRES_FROM_BOX, half);
+            // Our frame: x ahead of the target, y to its left.
+            assert!(m.x < 0.0);
+            assert_eq!(m.y < 0.0, side == StartSide::RightRear, "{side:?} at {m:?}");
         }
     }
 

@@ -37,10 +37,12 @@ pub const STATE_DIM: usize = 4;
 /// `P_t = [dx, dy, dz, dyaw]` of the target (the auxiliary grounding head's output).
 pub const TARGET_POSE_DIM: usize = 4;
 
-// Rates (ours: the paper gives the chunk length but not the control or query rate).
+// Rates: appendix "Simulation Environment", asynchronous sampling: "Visual observations are
+// captured at 5 Hz", "proprioceptive states and action chunking sequences are recorded at
+// 25 Hz". How many actions of a chunk run per query in evaluation is ours.
 /// Control ticks per second.
 pub const CONTROL_HZ: f32 = 25.0;
-/// Control ticks executed per observation: 5 at 25 Hz is a 5 Hz policy.
+/// Control ticks executed per observation: 5 at 25 Hz is a 5 Hz policy (ours).
 pub const TICKS_PER_STEP: usize = 5;
 
 // UAV motion limits: appendix "Expert Demonstrations", control granularity.
