@@ -6,13 +6,9 @@ import numpy as np
 import numpy.typing as npt
 
 __version__: str
-CHUNK_LEN: int
-N_VEHICLES: int
-N_PEDESTRIANS: int
 ALL_TOWNS: list[str]
 SEEN_TOWNS: list[str]
 UNSEEN_TOWNS: list[str]
-POSE_TABLE_SCALE: float
 
 F32 = npt.NDArray[np.float32]
 U8 = npt.NDArray[np.uint8]
@@ -89,12 +85,22 @@ def sample_spec(
     target_type: str,
     distance: str,
     *,
-    generic_phrase: float = 0.1,
-    lookalike_keep: float = 0.15,
-    horizon: int = 500,
-    tolerance: int = 15,
-    d_min: float = 0.0,
+    protocol: str | None = None,
     phrase: str | None = None,
+) -> str: ...
+def protocol_preset(name: str) -> str: ...
+def validate_protocol(protocol_json: str) -> tuple[str, str]: ...
+def protocol_constants() -> dict[str, Any]: ...
+def build_suite(
+    suite: str,
+    towns: list[str],
+    cells_json: str,
+    episodes_per_cell: int,
+    seed: int,
+    protocol_json: str,
+    keep_towns: list[str] | None = None,
+    keep_cells: list[int] | None = None,
+    threads: int = 0,
 ) -> str: ...
 def validate_spec(spec_json: str) -> str: ...
 def seen_instructions() -> str: ...

@@ -16,9 +16,6 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("CHUNK_LEN", uavtrack_core::world::CHUNK_LEN)?;
-    m.add("N_VEHICLES", uavtrack_core::actors::N_VEHICLES)?;
-    m.add("N_PEDESTRIANS", uavtrack_core::actors::N_PEDESTRIANS)?;
     m.add("ALL_TOWNS", uavtrack_core::town::ALL_TOWNS.to_vec())?;
     m.add("SEEN_TOWNS", uavtrack_core::town::SEEN_TOWNS.to_vec())?;
     m.add("UNSEEN_TOWNS", uavtrack_core::town::UNSEEN_TOWNS.to_vec())?;
