@@ -2,19 +2,23 @@
 //! 25 Hz control ticks in between.
 
 use crate::actors::{Actor, Actors};
-use crate::episode::{episode_actors, EpisodeSpec};
-use crate::error::{CoreError, Result};
+use crate::episode::{
+    base_instruction, episode_actors, EpisodeSpec, InitialOffset, StartSide, Weather, SPEC_VERSION,
+};
+use crate::error::{invalid, CoreError, Result};
 use crate::expert::{Expert, ExpertMode};
 use crate::feed::CameraFeed;
 use crate::geometry::{relative_pose, CameraModel, Pose4};
 use crate::geometry::{wrap_angle, Vec3};
 pub use crate::protocol::CHUNK_LEN;
-use crate::protocol::{CollisionRule, StateRule, CONTROL_HZ, TICKS_PER_STEP};
+use crate::protocol::{CollisionRule, Protocol, StateRule, CONTROL_HZ, TICKS_PER_STEP};
 use crate::render::{
     render_camera_into, render_topdown, static_mesh, topdown_markers, Frame, RenderOptions, Scene,
 };
 use crate::rng::Rng;
-use crate::scoring::{EpisodeResult, EpisodeScorer, ScoringRules, StepScore, Termination};
+use crate::scoring::{
+    DistanceCategory, EpisodeResult, EpisodeScorer, ScoringRules, StepScore, Termination,
+};
 use crate::town::Town;
 use crate::uav::{CollisionKind, Uav, UavLimits};
 use crate::visibility::{target_visibility, Visibility};
@@ -136,10 +140,9 @@ pub struct World {
 }
 
 impl World {
-    pub fn new(spec: EpisodeSpec, mut config: WorldConfig) -> Result<Self> {
+    pub fn new(spec: EpisodeSpec, config: WorldConfig) -> Result<Self> {
         spec.validate()?;
         config.validate()?;
-        config.limits.min_altitude = spec.protocol.min_altitude;
         let town = Town::get(&spec.town)?;
         let actors = episode_actors(&town, spec.seed, spec.target, &spec.protocol);
         let target = &actors.list[spec.target];
@@ -149,6 +152,70 @@ impl World {
             target.pose.yaw,
             target.half,
         );
+        Self::assemble(spec, config, town, actors, start)
+    }
+
+    /// A world over a hand-made scene: `actors` in `town` (see [`Town::hand_made`] and
+    /// [`Actors::park`]), tracking actor `target` at `distance` under `protocol`, with the UAV
+    /// starting at `uav`. It steps and scores exactly as a sampled episode does, so that tests
+    /// can place what they score.
+    ///
+    /// Its spec names the scoring (target type, category, protocol) but not the scene: seed 0,
+    /// the default weather, a zero start offset; [`World::new`] cannot rebuild it from that.
+    pub fn from_scene(
+        town: Arc<Town>,
+        actors: Actors,
+        target: usize,
+        uav: Pose4,
+        distance: DistanceCategory,
+        protocol: Protocol,
+        config: WorldConfig,
+    ) -> Result<Self> {
+        config.validate()?;
+        protocol.validate()?;
+        let Some(t) = actors.list.get(target) else {
+            return Err(invalid(
+                "target",
+                target,
+                &format!("an actor index in [0, {})", actors.list.len()),
+            ));
+        };
+        if ![uav.x, uav.y, uav.z, uav.yaw].iter().all(|v| v.is_finite()) {
+            return Err(invalid("uav", format!("{uav:?}"), "a finite pose"));
+        }
+        let phrase = t.attrs.phrase();
+        let spec = EpisodeSpec {
+            version: SPEC_VERSION,
+            town: town.name.clone(),
+            seed: 0,
+            target_type: t.attrs.kind.target_type(),
+            distance,
+            target,
+            instruction: base_instruction(&phrase, distance),
+            phrase,
+            offset: InitialOffset {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                side: StartSide::Rear,
+                yaw_deg: 0.0,
+            },
+            weather: Weather::default(),
+            protocol,
+        };
+        Self::assemble(spec, config, town, actors, uav)
+    }
+
+    /// The world of a checked spec, its town and actors, with the UAV at `start`.
+    fn assemble(
+        spec: EpisodeSpec,
+        mut config: WorldConfig,
+        town: Arc<Town>,
+        actors: Actors,
+        start: Pose4,
+    ) -> Result<Self> {
+        config.limits.min_altitude = spec.protocol.min_altitude;
+        let target = &actors.list[spec.target];
         let rules = ScoringRules::of(&spec.protocol, spec.target_type, spec.distance);
         let expert = Expert::new(spec.seed, target.pose.yaw);
         let mut world = Self {

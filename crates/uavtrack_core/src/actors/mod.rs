@@ -292,8 +292,9 @@ impl Actor {
     }
 }
 
-/// All actors of an episode and their kinematic bodies.
-#[derive(Clone)]
+/// All actors of an episode and their kinematic bodies (none by default: a hand-made scene
+/// adds its own with [`Actors::park`]).
+#[derive(Clone, Default)]
 pub struct Actors {
     pub list: Vec<Actor>,
     pub bodies: RigidBodySet,
@@ -380,6 +381,25 @@ impl Actors {
         }
         actors.sync_bodies();
         actors
+    }
+
+    /// Adds an actor that never moves by itself ([`Motion::Parked`]), its box of `attrs.size`
+    /// centred at `pose` (z = half its height stands it on the ground); returns its index.
+    pub fn park(&mut self, attrs: Attributes, pose: Pose4) -> usize {
+        let mut actor = Self::make(&mut self.bodies, attrs, Motion::Parked);
+        actor.pose = pose;
+        self.list.push(actor);
+        self.sync_bodies();
+        self.list.len() - 1
+    }
+
+    /// Moves actor `i` to `pose` at once (a hand-made scene's "moved aside"), at rest, with its
+    /// body kept in step.
+    pub fn set_pose(&mut self, i: usize, pose: Pose4) {
+        let a = &mut self.list[i];
+        a.pose = pose;
+        a.velocity = Vec3::ZERO;
+        self.sync_bodies();
     }
 
     fn make(bodies: &mut RigidBodySet, attrs: Attributes, motion: Motion) -> Actor {

@@ -7,6 +7,7 @@ use crate::rng::Rng;
 use crate::scene::StaticScene;
 use serde::Serialize;
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 mod build;
@@ -464,6 +465,35 @@ impl Town {
         let town = Arc::new(Town::generate(name)?);
         let mut guard = cache.lock().unwrap_or_else(|e| e.into_inner());
         Ok(guard.entry(name.to_string()).or_insert(town).clone())
+    }
+
+    /// A town of only `buildings` on flat ground within `bounds` (no roads, sidewalks or street
+    /// furniture), for hand-made scenes such as [`crate::world::World::from_scene`].
+    ///
+    /// Each one gets a fresh name, `hand-made-N`: the renderer caches a town's static mesh by
+    /// name, so two hand-made towns must never share one.
+    pub fn hand_made(buildings: Vec<Building>, bounds: [f32; 4]) -> Town {
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        let name = format!("hand-made-{}", NEXT.fetch_add(1, Ordering::Relaxed));
+        let scene = StaticScene::build(&buildings, &[], bounds);
+        Town {
+            name,
+            // The style only steers generation and actor spawning, which a town without roads
+            // or sidewalks has no use for.
+            style: town_style("Town02").expect("Town02 is a built-in town"),
+            nodes: Vec::new(),
+            node_grid: (0, 0),
+            roads: Vec::new(),
+            lane_edges: Vec::new(),
+            out_edges: Vec::new(),
+            junction_half: Vec::new(),
+            buildings,
+            obstacles: Vec::new(),
+            crossings: Vec::new(),
+            walk: WalkGraph::default(),
+            bounds,
+            scene,
+        }
     }
 
     pub fn is_seen(name: &str) -> bool {
