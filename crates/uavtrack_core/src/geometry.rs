@@ -219,6 +219,13 @@ impl CameraModel {
         let (ox, oy) = self.letterbox_offset();
         (px.0 * s + ox, px.1 * s + oy)
     }
+
+    /// A native-pixel box `(x0, y0, x1, y1)` in policy-frame pixels.
+    pub fn box_to_policy(&self, b: [f32; 4]) -> [f32; 4] {
+        let (x0, y0) = self.to_policy((b[0], b[1]));
+        let (x1, y1) = self.to_policy((b[2], b[3]));
+        [x0, y0, x1, y1]
+    }
 }
 
 impl CameraPose {

@@ -10,6 +10,7 @@ pub mod feed;
 pub mod geometry;
 pub mod instructions;
 pub mod intervals;
+pub mod measures;
 pub mod protocol;
 pub mod render;
 pub mod rng;

@@ -3,6 +3,7 @@
 
 use crate::actors::TargetType;
 use crate::intervals::{atf_interval, sr_interval};
+use crate::measures::Measures;
 use crate::protocol::{CollisionRule, Protocol};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -204,6 +205,9 @@ pub struct EpisodeResult {
     #[serde(default)]
     pub contact_steps: u32,
     pub invalid_controls: u32,
+    /// Distance, band, pixel size, speed and look-alike measures (see [`crate::measures`]).
+    #[serde(flatten)]
+    pub measures: Measures,
 }
 
 /// What aggregation needs of one episode.
@@ -450,6 +454,7 @@ mod tests {
             collision: false,
             contact_steps: 0,
             invalid_controls: 0,
+            measures: Measures::default(),
         };
         let rs = vec![
             mk("A", 500, true),

@@ -10,6 +10,7 @@ use crate::expert::{Expert, ExpertMode};
 use crate::feed::CameraFeed;
 use crate::geometry::{relative_pose, CameraModel, Pose4};
 use crate::geometry::{wrap_angle, Vec3};
+use crate::measures::{count_lookalikes, MeasureAccumulator};
 pub use crate::protocol::CHUNK_LEN;
 use crate::protocol::{CollisionRule, Protocol, StateRule, CONTROL_HZ, TICKS_PER_STEP};
 use crate::render::{
@@ -95,6 +96,9 @@ pub struct StepOutput {
     pub collision: Option<CollisionKind>,
     pub uav: Pose4,
     pub target_world: Pose4,
+    /// The target's projected box in policy-frame pixels (x0, y0, x1, y1; letterbox included),
+    /// clipped to the image; `visibility.bbox` is the same box in native pixels.
+    pub bbox_policy: Option<[f32; 4]>,
     /// The target's visible-pixel fraction in the rendered frame (when images are on).
     pub pixel_visible_fraction: Option<f32>,
 }
@@ -133,6 +137,8 @@ pub struct World {
     pub actors: Actors,
     pub uav: Uav,
     pub scorer: EpisodeScorer,
+    /// The per-episode measures beyond SR and ATF, fed every step.
+    pub measures: MeasureAccumulator,
     traffic: Rng,
     expert: Expert,
     feed: Option<CameraFeed>,
@@ -218,8 +224,19 @@ impl World {
         let target = &actors.list[spec.target];
         let rules = ScoringRules::of(&spec.protocol, spec.target_type, spec.distance);
         let expert = Expert::new(spec.seed, target.pose.yaw);
+        let lookalikes = count_lookalikes(
+            &config.camera,
+            &start,
+            &town.scene,
+            &actors.list,
+            spec.target,
+            &spec.phrase,
+        );
+        let measures =
+            MeasureAccumulator::new(spec.target_type, spec.distance, &config.camera, lookalikes);
         let mut world = Self {
             scorer: EpisodeScorer::new(rules),
+            measures,
             traffic: Rng::stream(spec.seed, "traffic"),
             uav: Uav::new(start),
             town,
@@ -359,6 +376,7 @@ impl World {
             collision: self.uav.collision,
             uav: self.uav.pose,
             target_world: t.pose,
+            bbox_policy: vis.bbox.map(|b| self.config.camera.box_to_policy(b)),
             pixel_visible_fraction: self.feed.as_ref().map(|f| f.pixel_fraction),
         }
     }
@@ -386,8 +404,11 @@ impl World {
         // Contact is per step: under the untracked rule the episode goes on after one.
         self.uav.collision = None;
         let radius = self.config.limits.radius;
+        let target_before = self.target().pose.position();
+        let mut ticks = 0usize;
         for offset in chunk.iter().take(self.config.ticks_per_step) {
             self.actors.tick(&self.town, dt, &mut self.traffic);
+            ticks += 1;
             if let Some(kind) = self.uav.hit_by_actor(&self.actors.list, radius) {
                 self.uav.collision = Some(kind);
                 self.uav.state = [0.0; 4];
@@ -429,6 +450,9 @@ impl World {
             distance,
             self.uav.collision.is_some(),
         );
+        let moved = (self.target().pose.position() - target_before).length();
+        self.measures
+            .record(&score, vis.bbox, moved, ticks as f32 * dt);
         self.capture();
         self.last = self.observe(score, vis);
         Ok(self.last)
@@ -464,6 +488,7 @@ impl World {
             collision: self.scorer.contact_steps > 0,
             contact_steps: self.scorer.contact_steps,
             invalid_controls: self.scorer.invalid_controls,
+            measures: self.measures.measures(),
         }
     }
 }
