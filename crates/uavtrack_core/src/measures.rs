@@ -34,13 +34,18 @@ use crate::visibility::target_visibility;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// Speed-bin edges for vehicle targets, m/s: below 3 (mostly stopped: queues, lights), 3-8
-/// (turning, slow streets), 8-15 (town cruising), 15 and above (arterials). Bins are
-/// `[lo, hi)`.
-pub const VEHICLE_SPEED_EDGES: [f64; 3] = [3.0, 8.0, 15.0];
-/// Speed-bin edges for pedestrian targets, m/s: below 0.5 (mostly standing), 0.5-1.2 (slow
-/// walking, pauses), 1.2 and above (walking).
-pub const PEDESTRIAN_SPEED_EDGES: [f64; 2] = [0.5, 1.2];
+/// Speed-bin edges for vehicle targets, m/s; bins are `[lo, hi)`.
+///
+/// Chosen from the distribution of the target's mean speed over 500-step episodes (the expert,
+/// 120 vehicle episodes over the eight towns: 3.0 to 12.9 m/s, quartiles 6.3 / 7.3 / 8.1, 90th
+/// percentile 9.1): below 6 (slow streets, long stops at lights and in queues), 6-8 (typical
+/// town traffic), 8-10 (free-flowing), 10 and above (the fastest roads, mostly in Town06).
+/// Short episodes mostly see the cruise speed of the first seconds and fall in the upper bins.
+pub const VEHICLE_SPEED_EDGES: [f64; 3] = [6.0, 8.0, 10.0];
+/// Speed-bin edges for pedestrian targets, m/s (120 episodes: 0.9 to 1.7, quartiles 1.17 /
+/// 1.33 / 1.45): below 1.2 (children and walkers who pause), 1.2-1.4 (adults' pace), 1.4 and
+/// above (brisk walkers, teenagers).
+pub const PEDESTRIAN_SPEED_EDGES: [f64; 2] = [1.2, 1.4];
 
 fn speed_edges(target: TargetType) -> &'static [f64] {
     match target {
@@ -49,7 +54,7 @@ fn speed_edges(target: TargetType) -> &'static [f64] {
     }
 }
 
-/// The labels of a target type's speed bins, slowest first ("<3", "3-8", "8-15", ">=15").
+/// The labels of a target type's speed bins, slowest first ("<6", "6-8", "8-10", ">=10").
 pub fn speed_bins(target: TargetType) -> Vec<String> {
     let e = speed_edges(target);
     let mut out = vec![format!("<{}", e[0])];
@@ -430,19 +435,19 @@ mod tests {
     #[test]
     fn speed_bins_per_target_type() {
         use TargetType::*;
-        assert_eq!(speed_bins(Vehicle), ["<3", "3-8", "8-15", ">=15"]);
-        assert_eq!(speed_bins(Pedestrian), ["<0.5", "0.5-1.2", ">=1.2"]);
-        let v: Vec<String> = [0.0, 2.99, 3.0, 7.9, 8.0, 14.99, 15.0, 30.0]
+        assert_eq!(speed_bins(Vehicle), ["<6", "6-8", "8-10", ">=10"]);
+        assert_eq!(speed_bins(Pedestrian), ["<1.2", "1.2-1.4", ">=1.4"]);
+        let v: Vec<String> = [0.0, 5.99, 6.0, 7.9, 8.0, 9.99, 10.0, 30.0]
             .iter()
             .map(|&s| speed_bin(Vehicle, s))
             .collect();
         assert_eq!(
             v,
-            ["<3", "<3", "3-8", "3-8", "8-15", "8-15", ">=15", ">=15"]
+            ["<6", "<6", "6-8", "6-8", "8-10", "8-10", ">=10", ">=10"]
         );
-        assert_eq!(speed_bin(Pedestrian, 0.49), "<0.5");
-        assert_eq!(speed_bin(Pedestrian, 1.19), "0.5-1.2");
-        assert_eq!(speed_bin(Pedestrian, 1.2), ">=1.2");
+        assert_eq!(speed_bin(Pedestrian, 1.19), "<1.2");
+        assert_eq!(speed_bin(Pedestrian, 1.2), "1.2-1.4");
+        assert_eq!(speed_bin(Pedestrian, 1.4), ">=1.4");
     }
 
     fn actor(kind: ActorKind, x: f32, y: f32, half: Vec3) -> Actor {
@@ -601,14 +606,9 @@ mod tests {
         assert_eq!((ped.episodes, ped.lookalikes), (2, Some(0.0)));
         assert_eq!(s.measures.overall.episodes, 5);
         let keys: Vec<&str> = s.by_speed.keys().map(String::as_str).collect();
-        assert_eq!(keys, ["pedestrian/>=1.2", "vehicle/8-15", "vehicle/<3"]);
-        assert_eq!(
-            (
-                s.by_speed["vehicle/8-15"].episodes,
-                s.by_speed["vehicle/8-15"].sr
-            ),
-            (2, 0.5)
-        );
+        assert_eq!(keys, ["pedestrian/1.2-1.4", "vehicle/<6", "vehicle/>=10"]);
+        let fast = &s.by_speed["vehicle/>=10"];
+        assert_eq!((fast.episodes, fast.sr), (2, 0.5));
         assert_eq!(s.by_lookalikes["vehicle/any"].episodes, 2);
         assert_eq!(s.by_lookalikes["vehicle/none"].sr, 1.0);
         assert_eq!(s.by_lookalikes["pedestrian/none"].episodes, 1);
