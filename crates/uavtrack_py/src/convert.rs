@@ -98,6 +98,10 @@ pub fn step_to_dict<'py>(py: Python<'py>, o: &StepOutput) -> PyResult<Bound<'py,
         PyArray1::from_slice(py, &pose4(&o.target_world)),
     )?;
     d.set_item("bbox", o.visibility.bbox.map(|b| (b[0], b[1], b[2], b[3])))?;
+    d.set_item(
+        "bbox_policy",
+        o.bbox_policy.map(|b| (b[0], b[1], b[2], b[3])),
+    )?;
     d.set_item("pixel_visible_fraction", o.pixel_visible_fraction)?;
     Ok(d)
 }

@@ -11,6 +11,7 @@ use uavtrack_core::actors::TargetType;
 use uavtrack_core::episode::EpisodeSpec;
 use uavtrack_core::geometry::{CameraModel, Pose4, Vec3};
 use uavtrack_core::intervals::INTERVAL_METHOD;
+use uavtrack_core::measures::slices;
 use uavtrack_core::protocol::Protocol;
 use uavtrack_core::runner::{run_episodes, BuiltinPolicy};
 use uavtrack_core::scoring::{
@@ -129,7 +130,9 @@ fn group_json<K: Ord + std::fmt::Display>(
 }
 
 /// SR / ATF with 95% intervals over episode results (JSON lines), overall and per town, target
-/// type, distance and cell, and how the intervals were made (`intervals`).
+/// type, distance and cell, and how the intervals were made (`intervals`); with the measures'
+/// means overall and per cell (`measures`), SR / ATF by speed bin (`by_speed`, bins in
+/// `speed_bins`) and by look-alikes (`by_lookalikes`, `by_lookalikes_visible`).
 #[pyfunction]
 pub fn summarize(py: Python<'_>, result_jsons: Vec<String>) -> PyResult<String> {
     let results: Vec<EpisodeResult> = result_jsons
@@ -140,7 +143,7 @@ pub fn summarize(py: Python<'_>, result_jsons: Vec<String>) -> PyResult<String> 
         .collect::<Result<_>>()
         .py_err(py)?;
     let overall = uavtrack_core::scoring::aggregate(&results);
-    let out = json!({
+    let mut out = json!({
         "overall": overall,
         "by_town": group_json(&results, |r| r.town.clone()),
         "by_target": group_json(&results, |r| r.target_type.as_str()),
@@ -149,6 +152,9 @@ pub fn summarize(py: Python<'_>, result_jsons: Vec<String>) -> PyResult<String> 
         "by_town_cell": group_json(&results, |r| format!("{}/{}/{}", r.town, r.target_type.as_str(), r.distance.as_str())),
         "intervals": INTERVAL_METHOD,
     });
+    if let (Value::Object(map), Value::Object(slices)) = (&mut out, json!(slices(&results))) {
+        map.extend(slices);
+    }
     Ok(out.to_string())
 }
 
