@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InvalidParameterError, ProtocolMismatchError
+from .measure_tables import slices_sr_table, slices_table
 from .prompts import GROUPS
 from .protocol import describe
 from .scoring import aggregate_groups, summarize
@@ -151,7 +152,10 @@ def build_summary(
     """The run's summary: SR / ATF overall, per cell, town and town x cell; latency; groups.
 
     Every aggregate carries its 95% intervals (``sr_ci``, ``atf_ci``; see
-    :func:`uavtrack.summarize`), the zero-shot groups' included.
+    :func:`uavtrack.summarize`), the zero-shot groups' included. From the core too: the
+    per-episode measures' means overall and per cell (``measures``), SR / ATF by the target's
+    speed bin (``by_speed``, bins in ``speed_bins``) and by look-alikes (``by_lookalikes``,
+    ``by_lookalikes_visible``); null measures (old episode lines) are skipped.
     """
     summary: dict[str, Any] = {
         "policy": run["policy"],
@@ -242,6 +246,9 @@ def _tables(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[Table]:
     if any(s.get("by_group") for _, s in runs):
         tables.append(zero_shot_group_table(_distinct(runs, "by_group")))
         tables.append(prompt_sensitivity_table(_distinct(runs, "prompt_sensitivity")))
+    if any(s.get("measures") for _, s in runs):
+        tables.append(slices_table(_distinct(runs, "measures")))
+        tables.append(slices_sr_table(_distinct(runs, "by_speed")))
     return tables
 
 

@@ -25,7 +25,10 @@ def run_builtin(
 
     Returns:
         One result dict per spec, in order: town, seed, target_type, distance, instruction,
-        steps, tracked_steps, success, termination, collision, invalid_controls.
+        steps, tracked_steps, success, termination, collision, contact_steps,
+        invalid_controls and the measures (mean_tracked_distance, in_band_share,
+        target_px_height, target_px_width, target_mean_speed, lookalikes,
+        lookalikes_visible_at_start; the tracked-frame ones None without a tracked step).
     """
     texts = [spec_to_json(s) for s in specs]
     return [json.loads(r) for r in _core.run_builtin(texts, policy, threads)]
@@ -38,6 +41,11 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     SR and its interval are fractions. ``sr_ci`` is the 95% Wilson score interval, ``atf_ci``
     the 95% percentile bootstrap interval of the mean (2,000 resamples, fixed seed, so the same
     episodes always give the same interval); ``intervals`` describes both.
+
+    Also: ``measures`` (``overall`` and ``by_cell``: the means of the per-episode measures,
+    each over the episodes that have it), ``by_speed`` (``"target/bin"``; the bins per target
+    type in ``speed_bins``), ``by_lookalikes`` and ``by_lookalikes_visible``
+    (``"target/none"``, ``"target/any"``).
     """
     return json.loads(_core.summarize([json.dumps(r) for r in results]))
 
