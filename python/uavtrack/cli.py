@@ -209,6 +209,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         threads=args.threads,
         warmup=args.warmup,
         videos=args.videos,
+        outline=not args.no_outline,
         progress=not args.no_progress,
         protocol=_protocol(args),
     )
@@ -236,7 +237,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     print(results.markdown(per_town=False))
     print(
         f"\nwrote {results.run_dir}/: episodes.jsonl, summary.json, tables/ (overall, per "
-        "town, latency; .md, .csv, .tex), plots/ (cells.png, latency.png)"
+        "town, slices, latency; .md, .csv, .tex), plots/ (cells.png, latency.png)"
         + (", videos/" if args.videos else "")
     )
     return EXIT_OK
@@ -343,6 +344,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--threads", type=int, default=0, help="worker threads (0 = all cores)")
     e.add_argument("--warmup", type=int, default=10, help="steps left out of the latency stats")
     e.add_argument("--videos", type=int, default=0, help="record the first N episodes as GIFs")
+    e.add_argument(
+        "--no-outline", action="store_true", help="videos without the target's box outlined"
+    )
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     _protocol_args(e)
     e.set_defaults(func=cmd_evaluate)

@@ -117,10 +117,15 @@ class _Episode:
 
 
 def _run_single(
-    policy: Policy, ep: Episode, warm: _Warmup, video_path: Path | None = None
+    policy: Policy,
+    ep: Episode,
+    warm: _Warmup,
+    video_path: Path | None = None,
+    outline: bool = True,
 ) -> tuple[dict, dict]:
-    """Latency mode: one world, one policy call per step; a GIF of it to `video_path` if given."""
-    video = EpisodeVideo(ep.instruction) if video_path is not None else None
+    """Latency mode: one world, one policy call per step; a GIF of it to `video_path` if given
+    (the target's box outlined unless not `outline`)."""
+    video = EpisodeVideo(ep.instruction, outline=outline) if video_path is not None else None
     try:
         return _run_loop(policy, ep, warm, video)
     except PolicyRuntimeError as e:
@@ -311,6 +316,7 @@ def evaluate(
     threads: int = 0,
     warmup: int = DEFAULT_WARMUP,
     videos: int = 0,
+    outline: bool = True,
     progress: bool = True,
     protocol: str | Mapping[str, Any] | None = None,
     **protocol_overrides: Any,
@@ -336,6 +342,7 @@ def evaluate(
         threads: Threads of the world (batch mode) and of onnxruntime; 0 = all cores.
         warmup: Leading steps of this process whose timings are left out of the latency stats.
         videos: Record the first `videos` episodes run as GIFs in ``videos/`` (latency mode).
+        outline: Outline the target's projected box in the videos.
         progress: Show a progress bar with live SR and ATF.
         protocol: ``"default"``, ``"strict"`` or a protocol dict (:mod:`uavtrack.protocol`);
             recorded in ``run.json`` and ``summary.json``.
@@ -398,7 +405,7 @@ def evaluate(
     throughput: dict[str, Any] = {}
     try:
         throughput = _execute(
-            loaded, todo, finished, run_dir, batch, threads, warmup, videos, progress
+            loaded, todo, finished, run_dir, batch, threads, warmup, videos, progress, outline
         )
     finally:
         # Also after a failure or an interrupt: the finished episodes get their tables.
@@ -432,6 +439,7 @@ def _execute(
     warmup: int,
     videos: int,
     progress: bool,
+    outline: bool = True,
 ) -> dict[str, Any]:
     """Runs the missing episodes, appending each as it ends; returns this session's throughput."""
     from tqdm import tqdm
@@ -449,7 +457,9 @@ def _execute(
         ) as bar:
             if batch == 1:
                 stream = (
-                    _run_single(policy, ep, warm, _video_path(run_dir, ep) if k < videos else None)
+                    _run_single(
+                        policy, ep, warm, _video_path(run_dir, ep) if k < videos else None, outline
+                    )
                     for k, ep in enumerate(todo)
                 )
             else:

@@ -4,7 +4,8 @@
   the 95% intervals as error bars;
 * :func:`latency_histogram`: the distribution of step and ``session.run`` times;
 * :class:`EpisodeVideo`: an animated GIF of an episode as the policy saw it, with the step,
-  whether it was tracked and the distance written on each frame.
+  whether it was tracked and the distance written on each frame, and the target's projected
+  box outlined (a target at 40 m is a few pixels of the 224x224 frame).
 """
 
 from __future__ import annotations
@@ -21,6 +22,11 @@ from .specs import DISTANCES, TARGET_TYPES
 
 _COLORS = {"vehicle": (52, 101, 164), "pedestrian": (230, 120, 30)}
 _INK, _GRID, _PAPER = (30, 30, 30), (215, 215, 215), (255, 255, 255)
+# The target's outline in videos: magenta, which the towns' paints and clothes never are.
+OUTLINE_COLOR = (255, 0, 255)
+# The outline runs this many pixels outside the box, so that it never hides a tiny target.
+OUTLINE_MARGIN = 2
+HEADER_PX = 20
 
 
 def _font(size: int) -> ImageFont.ImageFont:
@@ -140,24 +146,63 @@ def latency_histogram(timings: Sequence[dict[str, Any]], path: str | Path, title
     return out
 
 
+def outline_box(
+    bbox: Sequence[float], shape: tuple[int, ...], top: int = 0
+) -> tuple[int, int, int, int] | None:
+    """The outline rectangle of a policy-frame box on a frame `shape` pasted `top` rows down.
+
+    The box (x0, y0, x1, y1) is grown by :data:`OUTLINE_MARGIN` pixels and clipped to the
+    frame; None if nothing of it is left.
+    """
+    h, w = shape[0], shape[1]
+    x0 = max(0, int(np.floor(bbox[0])) - OUTLINE_MARGIN)
+    y0 = max(0, int(np.floor(bbox[1])) - OUTLINE_MARGIN)
+    x1 = min(w - 1, int(np.ceil(bbox[2])) + OUTLINE_MARGIN)
+    y1 = min(h - 1, int(np.ceil(bbox[3])) + OUTLINE_MARGIN)
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return x0, y0 + top, x1, y1 + top
+
+
+def _quantize_keeping(img: Image.Image, color: tuple[int, int, int]) -> Image.Image:
+    """`img` in 128 colours (median cut) with the pixels of `color` kept exactly `color`.
+
+    Median cut alone may merge a thin outline's few pixels into a neighbouring colour.
+    """
+    q = img.quantize(colors=127, method=Image.Quantize.MEDIANCUT)
+    palette = (q.getpalette() or [])[: 3 * 127]
+    palette += [0] * (3 * 127 - len(palette)) + list(color)
+    q.putpalette(palette)
+    mask = np.all(np.asarray(img) == color, axis=-1).astype(np.uint8) * 255
+    q.paste(127, mask=Image.fromarray(mask))
+    return q
+
+
 class EpisodeVideo:
     """Collects an episode's camera frames and writes them as an animated GIF.
 
     Args:
         instruction: Written above the frames.
         fps: Playback rate; the policy runs at 5 Hz, so 10 plays twice as fast.
+        outline: Outline the target's projected box (the step's ``bbox_policy``) in
+            :data:`OUTLINE_COLOR`.
     """
 
-    def __init__(self, instruction: str, fps: float = 10.0) -> None:
+    def __init__(self, instruction: str, fps: float = 10.0, outline: bool = True) -> None:
         self.instruction = instruction
         self.fps = fps
+        self.outline = outline
         self.frames: list[Image.Image] = []
 
     def add(self, frame: np.ndarray, step: int, out: dict[str, Any]) -> None:
         """Adds one 224x224 frame with the step's score written under it."""
-        img = Image.new("RGB", (frame.shape[1], frame.shape[0] + 40), (0, 0, 0))
-        img.paste(Image.fromarray(frame), (0, 20))
+        img = Image.new("RGB", (frame.shape[1], frame.shape[0] + 2 * HEADER_PX), (0, 0, 0))
+        img.paste(Image.fromarray(frame), (0, HEADER_PX))
         draw = ImageDraw.Draw(img)
+        bbox = out.get("bbox_policy")
+        rect = outline_box(bbox, frame.shape, HEADER_PX) if self.outline and bbox else None
+        if rect is not None:
+            draw.rectangle(rect, outline=OUTLINE_COLOR, width=1)
         draw.text((4, 3), self.instruction, fill=(255, 255, 255), font=_font(10))
         tracked = bool(out.get("tracked"))
         word = "tracked" if tracked else "lost"
@@ -168,7 +213,7 @@ class EpisodeVideo:
             fill=(120, 230, 120) if tracked else (240, 90, 90),
             font=_font(12),
         )
-        self.frames.append(img.quantize(colors=128, method=Image.Quantize.MEDIANCUT))
+        self.frames.append(_quantize_keeping(img, OUTLINE_COLOR))
 
     def save(self, path: str | Path) -> Path:
         """Writes the GIF (nothing if no frame was added)."""
