@@ -41,8 +41,11 @@ class World:
         antialias: bool = False,
     ) -> None: ...
     def step(self, actions: F32) -> dict[str, Any]:
-        """Executes a [25, 4] chunk; the step's dict (``bbox``: the target's projected box in
-        native pixels, ``bbox_policy``: the same in policy-frame pixels, or None)."""
+        """Executes a [25, 4] chunk and returns the step's dict.
+
+        ``bbox`` is the target's projected box in native pixels, ``bbox_policy`` the same in
+        policy-frame pixels (None where it does not project).
+        """
     def expert_action(self, mode: str = "expert") -> F32: ...
     def images(self) -> U8 | None: ...
     def render(self, native: bool = False, antialias: bool = False) -> U8: ...
@@ -110,8 +113,12 @@ def run_builtin(
     spec_jsons: list[str], policy: str, threads: int = 0, ticks_per_step: int = 5
 ) -> list[str]: ...
 def summarize(result_jsons: list[str]) -> str:
-    """SR / ATF overall and per group, with ``measures``, ``by_speed``, ``speed_bins``,
-    ``by_lookalikes`` and ``by_lookalikes_visible`` (JSON)."""
+    """SR / ATF overall and per group, as JSON.
+
+    With ``measures``, ``by_speed``, ``speed_bins``, ``by_lookalikes`` and
+    ``by_lookalikes_visible``.
+    """
+
 def aggregate_groups(
     keys: list[str], successes: list[bool], tracked_steps: list[int], collisions: list[bool]
 ) -> str: ...

@@ -123,8 +123,10 @@ def _run_single(
     video_path: Path | None = None,
     outline: bool = True,
 ) -> tuple[dict, dict]:
-    """Latency mode: one world, one policy call per step; a GIF of it to `video_path` if given
-    (the target's box outlined unless not `outline`)."""
+    """Latency mode: one world, one policy call per step; a GIF of it to `video_path` if given.
+
+    The GIF outlines the target's box unless `outline` is False.
+    """
     video = EpisodeVideo(ep.instruction, outline=outline) if video_path is not None else None
     try:
         return _run_loop(policy, ep, warm, video)

@@ -54,7 +54,10 @@ def _bands() -> str:
     """The instructions' bands in words: ``vehicles 0-25 / 25-35 / 35-40 m, ...``."""
     consts = _core.protocol_constants()
     parts = []
-    for t, key in (("vehicles", "VEHICLE_MAX_DISTANCE_M"), ("pedestrians", "PEDESTRIAN_MAX_DISTANCE_M")):
+    for t, key in (
+        ("vehicles", "VEHICLE_MAX_DISTANCE_M"),
+        ("pedestrians", "PEDESTRIAN_MAX_DISTANCE_M"),
+    ):
         hi = [f"{x:g}" for x in consts[key]]
         lo = ["0", *hi[:-1]]
         parts.append(f"{t} " + " / ".join(f"{a}-{b}" for a, b in zip(lo, hi, strict=True)) + " m")
@@ -65,7 +68,10 @@ def _cells(measures: dict[str, Any]) -> list[tuple[str, str, dict[str, Any]]]:
     """(target, distance, means) per cell present, in table order, then the overall row."""
     by_cell = measures.get("by_cell", {})
     out = [
-        (t, d, by_cell[f"{t}/{d}"]) for t in TARGET_TYPES for d in DISTANCES if f"{t}/{d}" in by_cell
+        (t, d, by_cell[f"{t}/{d}"])
+        for t in TARGET_TYPES
+        for d in DISTANCES
+        if f"{t}/{d}" in by_cell
     ]
     if measures.get("overall"):
         out.append(("all", "all", measures["overall"]))
