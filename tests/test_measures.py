@@ -260,8 +260,9 @@ def test_the_video_outlines_the_targets_box(tmp_path, outline):
 
 
 def test_evaluate_videos_outline_the_target(expert_run):
-    gif = expert_run.run_dir / "videos" / "seen_00000.gif"
-    spec = uavtrack.build_suite("seen", **SMALL)[0].spec
+    key = expert_run.episodes[0]["key"]
+    gif = expert_run.run_dir / "videos" / (key.replace("/", "_") + ".gif")
+    spec = next(e.spec for e in uavtrack.build_suite("seen", **SMALL) if e.key == key)
     start = _core.World(json.dumps(spec)).observation()
     x0, y0, _, _ = start["bbox_policy"]
     img = _frame_of(gif, 0)
@@ -276,7 +277,7 @@ def test_no_outline_flag(tmp_path):
     one = ["--targets", "pedestrian", "--distances", "close", "--episodes-per-cell", "1"]
     args = ["evaluate", "expert", "--out", str(tmp_path), "--videos", "1", "--no-progress"]
     assert cli.main([*args, *one, "--no-outline"]) == 0
-    gif = tmp_path / "expert-seen" / "videos" / "seen_00000.gif"
+    (gif,) = (tmp_path / "expert-seen" / "videos").glob("*.gif")
     im = Image.open(gif)
     for k in range(0, im.n_frames, 25):
         assert not _magenta(_frame_of(gif, k)).any()

@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from . import _core
+from .protocol import CONSTANTS
 from .specs import DISTANCES, TARGET_TYPES
 from .tables import (
     Table,
@@ -52,13 +52,12 @@ def _fmt(value: float | None, digits: int, scale: float = 1.0) -> str:
 
 def _bands() -> str:
     """The instructions' bands in words: ``vehicles 0-25 / 25-35 / 35-40 m, ...``."""
-    consts = _core.protocol_constants()
     parts = []
     for t, key in (
         ("vehicles", "VEHICLE_MAX_DISTANCE_M"),
         ("pedestrians", "PEDESTRIAN_MAX_DISTANCE_M"),
     ):
-        hi = [f"{x:g}" for x in consts[key]]
+        hi = [f"{x:g}" for x in CONSTANTS[key]]
         lo = ["0", *hi[:-1]]
         parts.append(f"{t} " + " / ".join(f"{a}-{b}" for a, b in zip(lo, hi, strict=True)) + " m")
     return ", ".join(parts)
