@@ -209,6 +209,9 @@ def test_a_policy_that_ignores_the_distance_word_shows_in_the_slices_table():
     ]
     assert rows["Ped. close"][2:] == ["1", "0", "-", "-", "-", "-", "- / -", "-"]
     assert "35-40 m" in table.note
+    assert (
+        "vehicles <6, 6-8, 8-10, >=10; pedestrians <1.2" in slices_sr_table([("m", summary)]).note
+    )
     assert "nan" not in table.csv().lower()
     sr = {(r[1], r[2]): r for r in slices_sr_table([("m", summary)]).rows}
     assert sr[("Veh.", "speed 8-10 m/s")][3:5] == ["2", "100.00 [34, 100]"]

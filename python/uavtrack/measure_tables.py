@@ -224,7 +224,7 @@ def slices_sr_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
     ]
     md, tex = _interval_notes(counts, unit="slice") if counts else ("", "")
     edges = next((s["speed_bins"] for _, s in runs if s.get("speed_bins")), {})
-    per = "; ".join(f"{t}s {', '.join(b)}" for t, b in edges.items())
+    per = "; ".join(f"{t}s {', '.join(edges[t])}" for t in TARGET_TYPES if t in edges)
     bins = (
         f"Speed bins of the target's mean speed over the episode, [lo, hi) m/s: {per}. "
         "Look-alikes: none vs at least one other actor with the target's phrase."
