@@ -133,6 +133,8 @@ def test_noise_is_seeded_by_the_episode():
         ("no-metadata", "missing metadata 'uavtrack.tokenizer'"),
         ("wrong-contract", "'uavtrack.contract' is '0'"),
         ("bad-tokenizer", "is not a tokenizers JSON"),
+        ("unencodable-tokenizer", "loads but cannot encode the instruction"),
+        ("zero-token-length", "'instruction_ids' has a fixed length 0"),
     ],
 )
 def test_each_contract_violation_is_named(tmp_path, defect, message):

@@ -138,10 +138,45 @@ def check_session(session: Any) -> list[str]:
         problems.append(f"missing metadata {META_TOKENIZER!r} (a Hugging Face tokenizers JSON)")
     else:
         try:
-            load_tokenizer(meta[META_TOKENIZER])
+            tokenizer = load_tokenizer(meta[META_TOKENIZER])
         except Exception as e:  # tokenizers raises a bare Exception on bad JSON
             problems.append(f"metadata {META_TOKENIZER!r} is not a tokenizers JSON: {e}")
+        else:
+            problems += _check_tokenizer(tokenizer, inputs.get("instruction_ids"))
     return problems
+
+
+def _check_tokenizer(tokenizer: Any, ids_input: Any) -> list[str]:
+    """Whether the tokenizer encodes every instruction, into a fixed length if the model has one.
+
+    A tokenizer can load and still fail to encode (a WordLevel vocabulary without its unknown
+    token), and a fixed token length shorter than an instruction would cut what the policy is
+    told; both are found here, at load, rather than at the first step.
+    """
+    from .prompts import all_prompts
+
+    longest, longest_text = 0, ""
+    for prompt in all_prompts():
+        try:
+            n = len(tokenizer.encode(prompt.text).ids)
+        except Exception as e:  # tokenizers raises a bare Exception
+            return [
+                f"metadata {META_TOKENIZER!r} loads but cannot encode the instruction "
+                f"{prompt.text!r}: {e}"
+            ]
+        if n == 0:
+            return [f"metadata {META_TOKENIZER!r} encodes {prompt.text!r} to no tokens"]
+        if n > longest:
+            longest, longest_text = n, prompt.text
+    dims = list(getattr(ids_input, "shape", None) or [])
+    length = dims[1] if len(dims) == 2 else None
+    if isinstance(length, int) and length < longest:
+        return [
+            f"input 'instruction_ids' has a fixed length {length}, but the longest instruction "
+            f"({longest_text!r}) has {longest} tokens; export with a dynamic length or one "
+            f">= {longest}"
+        ]
+    return []
 
 
 def load_tokenizer(text: str) -> Any:

@@ -9,6 +9,7 @@ model per validation error, or several at once). Needs the ``onnx`` package
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,8 @@ DEFECTS: tuple[str, ...] = (
     "no-metadata",
     "wrong-contract",
     "bad-tokenizer",
+    "unencodable-tokenizer",
+    "zero-token-length",
     "raises",
     "nan",
 )
@@ -45,7 +48,9 @@ def _graph_io(defects: set[str], noise: bool, target_pose: bool) -> tuple[list, 
     inputs = [
         helper.make_tensor_value_info("images", TensorProto.UINT8, images),
         helper.make_tensor_value_info("state", state_type, [b, 4]),
-        helper.make_tensor_value_info("instruction_ids", TensorProto.INT64, [b, "L"]),
+        helper.make_tensor_value_info(
+            "instruction_ids", TensorProto.INT64, [b, 0 if "zero-token-length" in defects else "L"]
+        ),
     ]
     if "missing-input" not in defects:
         inputs.append(
@@ -113,6 +118,8 @@ def _build(
     model.ir_version = 8
     if "no-metadata" not in defects:
         tokenizer = "not a tokenizer" if "bad-tokenizer" in defects else _tokenizer()
+        if "unencodable-tokenizer" in defects:
+            tokenizer = _without_unknown_token(_tokenizer(["Track the"]))
         version = "0" if "wrong-contract" in defects else CONTRACT_VERSION
         helper.set_model_props(
             model, {META_CONTRACT: version, META_TOKENIZER: tokenizer, META_NAME: name}
@@ -182,6 +189,16 @@ def velocity_policy(path: str | Path, *, name: str = "velocity", noise: bool = F
         helper.make_node("Mul", ["state3", "ticks"], ["raw"]),
     ]
     return _build(path, nodes, inits, name, (), noise)
+
+
+def _without_unknown_token(tokenizer_json: str) -> str:
+    """A WordLevel tokenizer whose unknown token is missing from its vocabulary.
+
+    It loads, but raises on any word it does not know.
+    """
+    data = json.loads(tokenizer_json)
+    data["model"]["unk_token"] = "[MISSING]"
+    return json.dumps(data)
 
 
 def broken_policy(path: str | Path, defects: str | Iterable[str]) -> Path:
