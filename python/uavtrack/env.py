@@ -15,6 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import _core
+from .checks import THREADS_MAX, check_bool, check_int, check_names
 from .errors import EpisodeNotRunningError, InvalidActionError, InvalidParameterError
 from .protocol import (
     CHUNK_LEN,
@@ -27,7 +28,7 @@ from .protocol import (
     TARGET_POSE_DIM,
     TICKS_PER_STEP,
 )
-from .specs import DISTANCES, TARGET_TYPES, Spec, sample_spec, spec_to_json
+from .specs import ALL_TOWNS, DISTANCES, TARGET_TYPES, Spec, sample_spec, spec_to_json
 
 _MAX_STEP = np.array(
     [
@@ -128,20 +129,13 @@ class TrackingEnv(gym.Env):
         **spec_options: Any,
     ) -> None:
         super().__init__()
-        self.images = bool(images)
-        self.antialias = bool(antialias)
-        for t in target_types:
-            if t not in TARGET_TYPES:
-                raise InvalidParameterError(f"invalid target type {t!r}; expected {TARGET_TYPES}")
-        for d in distances:
-            if d not in DISTANCES:
-                raise InvalidParameterError(f"invalid distance {d!r}; expected {DISTANCES}")
-        if not towns or not target_types or not distances:
-            raise InvalidParameterError("towns, target_types and distances must be non-empty")
-        self.towns = list(towns)
-        self.target_types = list(target_types)
-        self.distances = list(distances)
-        self.ticks_per_step = int(ticks_per_step)
+        self.images = check_bool("images", images)
+        self.antialias = check_bool("antialias", antialias)
+        # Names are checked here, not at the first reset.
+        self.towns = check_names("towns", towns, ALL_TOWNS)
+        self.target_types = check_names("target_types", target_types, TARGET_TYPES)
+        self.distances = check_names("distances", distances, DISTANCES)
+        self.ticks_per_step = check_int("ticks_per_step", ticks_per_step, 1, CHUNK_LEN)
         self.spec_options = spec_options
         self.action_space = action_space()
         self.observation_space = observation_space(self.images)
@@ -233,8 +227,14 @@ class VecEnv:
         ticks_per_step: int = TICKS_PER_STEP,
         images: bool = False,
     ):
-        if len(specs) == 0:
-            raise InvalidParameterError("VecEnv needs at least one spec")
+        if isinstance(specs, (str, dict)) or len(specs) == 0:
+            raise InvalidParameterError(
+                f"invalid specs ({type(specs).__name__}); expected a non-empty list of specs "
+                "(dicts or JSON)"
+            )
+        threads = check_int("threads", threads, 0, THREADS_MAX)
+        ticks_per_step = check_int("ticks_per_step", ticks_per_step, 1, CHUNK_LEN)
+        images = check_bool("images", images)
         texts = [spec_to_json(s) for s in specs]
         self._world = _core.VecWorld(texts, threads, ticks_per_step, images)
         self.num_envs = len(specs)
@@ -263,6 +263,7 @@ class VecEnv:
 
     def reset_at(self, index: int, spec: Spec | str) -> dict[str, Any]:
         """Starts a new episode in world `index`."""
+        index = check_int("index", index, 0, self.num_envs - 1)
         return self._world.reset(index, spec_to_json(spec))
 
     def results(self) -> list[dict[str, Any]]:

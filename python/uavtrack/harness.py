@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
+from .checks import SEED_MAX, THREADS_MAX, check_bool, check_int
 from .errors import (
     InvalidParameterError,
     PolicyRuntimeError,
@@ -360,9 +361,22 @@ def evaluate(
         RunExistsError: the run directory holds another run or `resume` was not given.
         InvalidParameterError: a bad suite, filter or count.
     """
-    if not isinstance(batch, int) or batch < 1:
-        raise InvalidParameterError(f"invalid batch {batch!r}; expected an integer >= 1")
-    if videos < 0 or (videos and batch > 1):
+    # Every argument is checked before anything is loaded or written.
+    batch = check_int("batch", batch, 1, 4096)
+    seed = check_int("seed", seed, 0, SEED_MAX)
+    threads = check_int("threads", threads, 0, THREADS_MAX)
+    warmup = check_int("warmup", warmup, 0, 10**9)
+    videos = check_int("videos", videos, 0, 10**6)
+    for flag, value in (("quick", quick), ("resume", resume), ("overwrite", overwrite)):
+        check_bool(flag, value)
+    if not isinstance(device, str) and not (
+        isinstance(device, list) and device and all(isinstance(d, str) for d in device)
+    ):
+        raise InvalidParameterError(
+            f"invalid device {device!r}; expected 'cpu', 'cuda', 'tensorrt' or a list of "
+            "onnxruntime provider names"
+        )
+    if videos and batch > 1:
         raise InvalidParameterError(
             f"invalid videos {videos!r} with batch {batch}; expected a count >= 0, and "
             "videos only in latency mode (batch 1)"

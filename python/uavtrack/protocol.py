@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from . import _core
+from .checks import check_int
 from .errors import InvalidParameterError
 
 CONSTANTS: dict[str, Any] = dict(_core.protocol_constants())
@@ -112,6 +113,12 @@ def resolve_protocol(protocol: str | Mapping[str, Any] | None = None, **override
             raise InvalidParameterError(
                 f"invalid {key} {value!r}; expected one of {', '.join(CHOICES[key])}"
             )
+        if key in ("tolerance", "horizon"):
+            value = check_int(key, value, 1, 10**7)
+        elif key in ("lookalike_keep", "generic_phrase", "min_altitude") and (
+            isinstance(value, bool) or not isinstance(value, (int, float))
+        ):
+            raise InvalidParameterError(f"invalid {key} {value!r}; expected a number")
         if key == "d_min":
             value = _floors(value)
         elif key == "start":

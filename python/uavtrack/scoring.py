@@ -7,6 +7,8 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from . import _core
+from .checks import THREADS_MAX, check_int
+from .errors import InvalidParameterError
 from .specs import Spec, spec_to_json
 
 BUILTIN_POLICIES: tuple[str, ...] = ("expert", "perturbed", "hover")
@@ -30,6 +32,9 @@ def run_builtin(
         target_px_height, target_px_width, target_mean_speed, lookalikes,
         lookalikes_visible_at_start; the tracked-frame ones None without a tracked step).
     """
+    threads = check_int("threads", threads, 0, THREADS_MAX)
+    if isinstance(specs, (str, dict)):
+        raise InvalidParameterError("run_builtin needs a list of specs (dicts or JSON)")
     texts = [spec_to_json(s) for s in specs]
     return [json.loads(r) for r in _core.run_builtin(texts, policy, threads)]
 

@@ -7,6 +7,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from . import _core
+from .checks import SEED_MAX, check_int, check_names
 from .protocol import resolve_protocol
 
 TARGET_TYPES: tuple[str, ...] = ("vehicle", "pedestrian")
@@ -51,9 +52,10 @@ def sample_spec(
         InvalidParameterError: another argument is out of range.
         SamplingError: no valid start pose (or no actor with `phrase`) could be found.
     """
+    seed = check_int("seed", seed, 0, SEED_MAX)
     resolved = resolve_protocol(protocol, **overrides)
     text = _core.sample_spec(
-        town, int(seed), target_type, distance, protocol=json.dumps(resolved), phrase=phrase
+        town, seed, target_type, distance, protocol=json.dumps(resolved), phrase=phrase
     )
     return json.loads(text)
 
@@ -118,14 +120,8 @@ def grid_episodes(
     An episode is defined by (suite, town, cell, index, seed) alone, so `keep_towns` and
     `keep_cells` select a subset of exactly the same episodes (see ``suite.rs`` in the core).
     """
-    from .errors import InvalidParameterError
-
-    if isinstance(episodes_per_cell, bool) or not isinstance(episodes_per_cell, int):
-        raise InvalidParameterError(
-            f"invalid episodes_per_cell {episodes_per_cell!r}; expected an integer >= 1"
-        )
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-        raise InvalidParameterError(f"invalid seed {seed!r}; expected an integer in [0, 2^63)")
+    episodes_per_cell = check_int("episodes_per_cell", episodes_per_cell, 1, 100_000)
+    seed = check_int("seed", seed, 0, SEED_MAX)
     text = _core.build_suite(
         suite,
         list(towns),
@@ -157,6 +153,8 @@ def episode_grid(
     select cells of the full grid without changing its episodes; the seen and unseen suites
     are this grid with ``suite="seen"`` / ``"unseen"`` over their towns.
     """
+    targets = check_names("targets", targets, TARGET_TYPES)
+    distances = check_names("distances", distances, DISTANCES)
     cells = standard_cells()
     keep = [
         i for i, c in enumerate(cells) if c["target_type"] in targets and c["distance"] in distances

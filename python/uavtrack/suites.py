@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from .checks import check_names
 from .errors import InvalidParameterError
 from .prompts import zero_shot_prompts
 from .protocol import resolve_protocol
@@ -74,16 +75,6 @@ class Episode:
     def to_dict(self) -> dict[str, Any]:
         """A JSON-compatible dict."""
         return asdict(self)
-
-
-def _check(items: Sequence[str], allowed: Sequence[str], what: str) -> list[str]:
-    bad = [x for x in items if x not in allowed]
-    if bad or not items:
-        raise InvalidParameterError(
-            f"invalid {what} {list(bad or items)!r}; expected a non-empty list of "
-            f"{', '.join(allowed)}"
-        )
-    return list(items)
 
 
 def _zero_shot_cells() -> list[dict[str, Any]]:
@@ -150,8 +141,10 @@ def build_suite(
                 f"some of {', '.join(suite_towns)}"
                 + (" (the unseen towns are the unseen suite)" if suite != "unseen" else "")
             )
-    target_list = _check(list(targets or TARGET_TYPES), TARGET_TYPES, "targets")
-    distance_list = _check(list(distances or DISTANCES), DISTANCES, "distances")
+    target_list = check_names("targets", TARGET_TYPES if targets is None else targets, TARGET_TYPES)
+    distance_list = check_names(
+        "distances", DISTANCES if distances is None else distances, DISTANCES
+    )
     if episodes_per_cell is None:
         episodes_per_cell = (QUICK_EPISODES_PER_CELL if quick else DEFAULT_EPISODES_PER_CELL)[suite]
     if not isinstance(episodes_per_cell, int) or not 1 <= episodes_per_cell <= 10_000:
