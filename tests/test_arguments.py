@@ -80,3 +80,23 @@ def test_cli_out_of_range_seed_exits_2(tmp_path, capsys):
     assert code == 2
     assert "invalid seed -3" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_a_bug_keeps_its_traceback_and_exit_1(monkeypatch):
+    # A plain ValueError from inside uavtrack is a bug, not bad input: it is not turned into
+    # "uavtrack: error: ..." with exit 2.
+    import uavtrack.cli as cli
+
+    def broken(args):
+        raise ValueError("an internal bug")
+
+    parser = cli.build_parser()
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_func(parser, "towns", broken))
+    with pytest.raises(ValueError, match="an internal bug"):
+        cli.main(["towns"])
+
+
+def _with_func(parser, command, func):
+    for action in parser._subparsers._group_actions:
+        action.choices[command].set_defaults(func=func)
+    return parser

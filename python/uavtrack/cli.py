@@ -376,7 +376,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (UavTrackError, ValueError) as e:
+    except UavTrackError as e:
+        # uavtrack's own errors are the user's input (exit 2) or a policy's failure (exit 1);
+        # anything else is a bug and keeps its traceback (exit 1).
         print(f"uavtrack: error: {e}", file=sys.stderr)
         if isinstance(e, PolicyRuntimeError):
             print("uavtrack: finished episodes are kept; rerun with --resume", file=sys.stderr)
