@@ -49,6 +49,22 @@ fn quantum(target: TargetType) -> [f32; 3] {
     ]
 }
 
+impl std::str::FromStr for ExpertMode {
+    type Err = crate::CoreError;
+
+    fn from_str(s: &str) -> crate::Result<Self> {
+        match s {
+            "expert" => Ok(Self::Expert),
+            "perturbed" => Ok(Self::Perturbed),
+            _ => Err(crate::error::invalid(
+                "mode",
+                format!("{s:?}"),
+                "\"expert\" or \"perturbed\"",
+            )),
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Expert {
     heading: f32,

@@ -87,6 +87,24 @@ pub struct StepScore {
     pub consecutive_misses: u32,
 }
 
+impl std::str::FromStr for DistanceCategory {
+    type Err = crate::CoreError;
+
+    /// `"close"`, `"suitable"`, `"far"` (or the instruction's word `"long"`).
+    fn from_str(s: &str) -> crate::Result<Self> {
+        match s {
+            "close" => Ok(Self::Close),
+            "suitable" => Ok(Self::Suitable),
+            "far" | "long" => Ok(Self::Far),
+            _ => Err(crate::error::invalid(
+                "distance",
+                format!("{s:?}"),
+                "\"close\", \"suitable\" or \"far\"",
+            )),
+        }
+    }
+}
+
 /// The rules one episode is scored by: its category's window and the protocol's limits.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScoringRules {

@@ -19,31 +19,6 @@ use uavtrack_core::scoring::{
 };
 use uavtrack_core::{CoreError, Result};
 
-fn parse_target(s: &str) -> Result<TargetType> {
-    match s {
-        "vehicle" => Ok(TargetType::Vehicle),
-        "pedestrian" => Ok(TargetType::Pedestrian),
-        _ => Err(CoreError::InvalidParameter {
-            name: "target_type".into(),
-            got: format!("{s:?}"),
-            expected: "\"vehicle\" or \"pedestrian\"".into(),
-        }),
-    }
-}
-
-fn parse_distance(s: &str) -> Result<DistanceCategory> {
-    match s {
-        "close" => Ok(DistanceCategory::Close),
-        "suitable" => Ok(DistanceCategory::Suitable),
-        "far" | "long" => Ok(DistanceCategory::Far),
-        _ => Err(CoreError::InvalidParameter {
-            name: "distance".into(),
-            got: format!("{s:?}"),
-            expected: "\"close\", \"suitable\" or \"far\"".into(),
-        }),
-    }
-}
-
 /// Samples an episode spec under a protocol (JSON; the default preset if None); returns it as JSON.
 #[pyfunction]
 #[pyo3(signature = (town, seed, target_type, distance, *, protocol = None, phrase = None))]
@@ -64,8 +39,8 @@ pub fn sample_spec(
         EpisodeSpec::sample_for(
             town,
             seed,
-            parse_target(target_type)?,
-            parse_distance(distance)?,
+            target_type.parse::<TargetType>()?,
+            distance.parse::<DistanceCategory>()?,
             &protocol,
             phrase,
         )

@@ -12,16 +12,7 @@ use uavtrack_core::render::{Frame, RenderOptions};
 use uavtrack_core::world::{World, WorldConfig};
 
 pub fn parse_mode(py: Python<'_>, mode: &str) -> PyResult<ExpertMode> {
-    match mode {
-        "expert" => Ok(ExpertMode::Expert),
-        "perturbed" => Ok(ExpertMode::Perturbed),
-        other => Err(uavtrack_core::CoreError::InvalidParameter {
-            name: "mode".into(),
-            got: format!("{other:?}"),
-            expected: "\"expert\" or \"perturbed\"".into(),
-        })
-        .py_err(py),
-    }
+    mode.parse::<ExpertMode>().py_err(py)
 }
 
 pub fn config(ticks_per_step: usize, images: bool, antialias: bool) -> WorldConfig {

@@ -35,6 +35,22 @@ impl TargetType {
     }
 }
 
+impl std::str::FromStr for TargetType {
+    type Err = crate::CoreError;
+
+    fn from_str(s: &str) -> crate::Result<Self> {
+        match s {
+            "vehicle" => Ok(Self::Vehicle),
+            "pedestrian" => Ok(Self::Pedestrian),
+            _ => Err(crate::error::invalid(
+                "target_type",
+                format!("{s:?}"),
+                "\"vehicle\" or \"pedestrian\"",
+            )),
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ActorKind {
