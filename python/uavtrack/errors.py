@@ -65,6 +65,36 @@ class RunExistsError(UavTrackError, ValueError):
     """A results directory that already holds episodes of another or an unresumed run."""
 
 
+class RunFolderError(UavTrackError, ValueError):
+    """A run folder that cannot be used, found before anything is written.
+
+    ``out`` is a file or not writable, or the run name leaves ``out``.
+    """
+
+
+class RunLockedError(RunFolderError):
+    """A run folder that another ``evaluate`` is writing to (it holds the folder's lock)."""
+
+
+class DamagedRunError(UavTrackError, ValueError):
+    """A run file that cannot be read back and cannot be rebuilt from ``episodes.jsonl``.
+
+    Attributes:
+        path: The damaged file.
+        line: The damaged line (1-based), or None for a whole-file problem.
+    """
+
+    def __init__(self, path: str, line: int | None, problem: str, way_out: str) -> None:
+        self.path = path
+        self.line = line
+        where = f"{path}, line {line}" if line is not None else str(path)
+        super().__init__(f"{where}: {problem}; {way_out}")
+
+
+class DamagedRunWarning(UserWarning):
+    """A damaged run file that uavtrack rebuilt (a summary or table from the episode lines)."""
+
+
 class ProtocolMismatchError(UavTrackError, ValueError):
     """Runs of different protocols mixed: a resume under another protocol, or a report."""
 
@@ -74,6 +104,8 @@ class InternalError(UavTrackError, RuntimeError):
 
 
 __all__ = [
+    "DamagedRunError",
+    "DamagedRunWarning",
     "EpisodeNotRunningError",
     "InternalError",
     "InvalidActionError",
@@ -84,6 +116,8 @@ __all__ = [
     "PolicyRuntimeError",
     "ProtocolMismatchError",
     "RunExistsError",
+    "RunFolderError",
+    "RunLockedError",
     "SamplingError",
     "SpecError",
     "UavTrackError",

@@ -6,7 +6,10 @@ A run directory holds
 * ``episodes.jsonl``: one line per finished episode, appended and flushed as it ends;
 * ``latency.jsonl``: the per-step timings of each finished episode (written before its
   episode line, so an episode line always has its timings);
-* ``summary.json`` and ``tables/`` (Markdown, CSV, LaTeX), rewritten at the end of a run.
+* ``summary.json`` and ``tables/`` (Markdown, CSV, LaTeX), rewritten at the end of a run;
+* ``.lock``: the folder's lock, held by the ``evaluate`` writing it.
+
+How damaged or partial files are read (and which are rebuilt) is in :mod:`uavtrack.runs`.
 """
 
 from __future__ import annotations
@@ -19,10 +22,20 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InvalidParameterError, ProtocolMismatchError
+from .errors import DamagedRunError, InvalidParameterError, ProtocolMismatchError, SpecError
 from .measure_tables import slices_sr_table, slices_table
 from .prompts import GROUPS
 from .protocol import describe
+from .runs import (
+    committed_timings,
+    dumps,
+    read_episodes,
+    read_run,
+    read_throughput,
+    read_timings,
+    repair_tail,
+)
+from .runs import read_jsonl as read_jsonl
 from .scoring import aggregate_groups, summarize
 from .specs import TARGET_TYPES
 from .tables import (
@@ -38,28 +51,6 @@ EPISODES, LATENCY, RUN, SUMMARY = "episodes.jsonl", "latency.jsonl", "run.json",
 _TIMERS = ("inference", "step", "world")
 
 
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
-    """The complete lines of a JSON-lines file (a line cut short by a kill is dropped)."""
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return out
-
-
-def repair_tail(path: Path) -> None:
-    """Cuts a final line that a killed run left without its newline, so appends stay valid."""
-    if not path.exists() or path.stat().st_size == 0:
-        return
-    data = path.read_bytes()
-    if not data.endswith(b"\n"):
-        path.write_bytes(data[: data.rfind(b"\n") + 1])
-
-
 class RunWriter:
     """Appends finished episodes to a run directory, flushing each line as it is written."""
 
@@ -72,9 +63,9 @@ class RunWriter:
 
     def write(self, episode: dict[str, Any], timing: dict[str, Any]) -> None:
         """Writes one episode: its timings first, then its line (the commit mark)."""
-        self._latency.write(json.dumps(timing) + "\n")
+        self._latency.write(dumps(timing) + "\n")
         self._latency.flush()
-        self._episodes.write(json.dumps(episode) + "\n")
+        self._episodes.write(dumps(episode) + "\n")
         self._episodes.flush()
 
     def close(self) -> None:
@@ -306,15 +297,32 @@ class EvaluationResults:
             raise InvalidParameterError(
                 f"{d} is not a run directory; expected {RUN} and {EPISODES} from uavtrack evaluate"
             )
-        run = json.loads((d / RUN).read_text())
-        episodes = order_episodes(run, read_jsonl(d / EPISODES))
-        keys = {e["key"] for e in episodes}
-        timings = [t for t in read_jsonl(d / LATENCY) if t["key"] in keys]
-        summary = build_summary(run, episodes, timings)
-        saved = d / SUMMARY
-        if saved.is_file():
-            summary["throughput"] = json.loads(saved.read_text()).get("throughput")
+        lines = read_episodes(d / EPISODES)
+        run = read_run(d / RUN, len(lines))
+        episodes = order_episodes(run, lines)
+        timings = committed_timings(read_timings(d / LATENCY), [e["key"] for e in episodes])
+        try:
+            summary = build_summary(run, episodes, timings)
+        except SpecError as e:
+            raise DamagedRunError(
+                str(d / EPISODES),
+                _bad_line(d / EPISODES),
+                f"an episode line the core cannot score ({e})",
+                "delete that line and pass --resume to run its episode again",
+            ) from e
+        summary["throughput"] = read_throughput(d / SUMMARY)
         return cls(d, run, episodes, summary, timings)
+
+
+def _bad_line(path: Path) -> int | None:
+    """The first line of `path` whose episode the core refuses (only looked for on failure)."""
+    for n, line in enumerate(path.read_bytes().split(b"\n")[:-1], 1):
+        try:
+            if line.strip():
+                summarize([json.loads(line, parse_constant=lambda _: None)])
+        except SpecError:
+            return n
+    return None
 
 
 def order_episodes(run: dict[str, Any], episodes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
