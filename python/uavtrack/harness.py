@@ -6,7 +6,9 @@ whole step are timed with ``time.perf_counter_ns``. Latency mode (batch 1) is th
 ``batch=N`` N worlds step together and the policy sees one batched call per step.
 
 Every finished episode is appended and flushed to ``episodes.jsonl`` at once, so a killed run
-loses nothing finished and ``resume=True`` runs only what is missing.
+loses nothing finished and ``resume=True`` runs only what is missing. All arguments and the run
+folder are checked before anything is written; the folder's lock keeps a second ``evaluate``
+out while one runs (:mod:`uavtrack.runs`).
 """
 
 from __future__ import annotations
@@ -41,8 +43,8 @@ from .results import (
     EvaluationResults,
     RunWriter,
     order_episodes,
-    read_jsonl,
 )
+from .runs import RunLock, read_episodes, read_run, run_folder, write_json
 from .suites import Episode, build_suite
 
 DEFAULT_WARMUP = 10
@@ -105,7 +107,11 @@ class _Episode:
         record |= result
         record["wall_s"] = round(time.perf_counter() - self.start, 6)
         if self.pose_error:
-            record["target_pose_mae"] = float(np.mean(self.pose_error))
+            # A NaN / Inf prediction has no error: it is counted, and left out of the mean.
+            errors = np.asarray(self.pose_error, dtype=np.float64)
+            finite = np.isfinite(errors)
+            record["target_pose_mae"] = float(errors[finite].mean()) if finite.any() else None
+            record["target_pose_invalid"] = int(errors.size - finite.sum())
         timing = {
             "key": ep.key,
             "batch": self.batch,
@@ -270,13 +276,13 @@ def _open_run(run_dir: Path, run: dict[str, Any], resume: bool) -> list[dict[str
         if (run_dir / EPISODES).exists():
             raise RunExistsError(f"{run_dir} holds {EPISODES} but no {RUN}; use another --run name")
         return []
+    lines = read_episodes(run_dir / EPISODES)
     if not resume:
-        done = len(read_jsonl(run_dir / EPISODES))
         raise RunExistsError(
-            f"{run_dir} already holds a run ({done} finished episodes); pass --resume to "
+            f"{run_dir} already holds a run ({len(lines)} finished episodes); pass --resume to "
             "continue it, --overwrite to replace it, or choose another --run name"
         )
-    old = json.loads((run_dir / RUN).read_text())
+    old = read_run(run_dir / RUN, len(lines))
     if old.get("protocol") != run["protocol"]:
         before = old.get("protocol_label", "an unrecorded protocol (written before protocols)")
         raise ProtocolMismatchError(
@@ -297,7 +303,7 @@ def _open_run(run_dir: Path, run: dict[str, Any], resume: bool) -> list[dict[str
         raise RunExistsError(
             f"cannot resume {run_dir}: it evaluated {what}, not {now['source']} as it is now"
         )
-    return order_episodes(old, read_jsonl(run_dir / EPISODES))
+    return order_episodes(old, lines)
 
 
 def evaluate(
@@ -359,6 +365,9 @@ def evaluate(
         PolicyLoadError, PolicyContractError: the policy cannot be used (nothing is run).
         PolicyRuntimeError: the policy raised; finished episodes stay on disk.
         RunExistsError: the run directory holds another run or `resume` was not given.
+        RunFolderError: `out` is a file or not writable, or `run` leaves `out`.
+        RunLockedError: another evaluation is writing to the same run folder.
+        DamagedRunError: a run file to resume cannot be read back (file and line named).
         InvalidParameterError: a bad suite, filter or count.
     """
     # Every argument is checked before anything is loaded or written.
@@ -394,8 +403,7 @@ def evaluate(
         protocol=resolved,
     )
     default = re.sub(r"[^A-Za-z0-9._-]+", "_", loaded.name) + f"-{suite}" + ("-quick" * quick)
-    name = run or default
-    run_dir = Path(out) / name
+    run_dir = run_folder(out, default if run is None else run)
     config = {
         "policy": _policy_info(loaded),
         "suite": suite,
@@ -411,28 +419,28 @@ def evaluate(
         "batch": batch,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
     }
-    if overwrite:
-        _clear_run(run_dir)
-    finished = _open_run(run_dir, config, resume)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / RUN).write_text(json.dumps(config, indent=1))
-    done_keys = {e["key"] for e in finished}
-    todo = [e for e in episodes if e.key not in done_keys]
-    throughput: dict[str, Any] = {}
-    try:
-        throughput = _execute(
-            loaded, todo, finished, run_dir, batch, threads, warmup, videos, progress, outline
-        )
-    finally:
-        # Also after a failure or an interrupt: the finished episodes get their tables.
-        results = EvaluationResults.load(run_dir)
-        results.summary["throughput"] = throughput
-        (run_dir / SUMMARY).write_text(json.dumps(results.summary, indent=1))
-        for table in results.tables():
-            table.write(run_dir / "tables")
-        title = f"{results.name} on {suite}: SR {100 * results.sr:.1f}%, ATF {results.atf:.1f}"
-        cell_chart(results.summary, run_dir / "plots" / "cells.png", title)
-        latency_histogram(results.timings, run_dir / "plots" / "latency.png")
+    with RunLock(run_dir):
+        if overwrite:
+            _clear_run(run_dir)
+        finished = _open_run(run_dir, config, resume)
+        write_json(run_dir / RUN, config)
+        done_keys = {e["key"] for e in finished}
+        todo = [e for e in episodes if e.key not in done_keys]
+        throughput: dict[str, Any] = {}
+        try:
+            throughput = _execute(
+                loaded, todo, finished, run_dir, batch, threads, warmup, videos, progress, outline
+            )
+        finally:
+            # Also after a failure or an interrupt: the finished episodes get their tables.
+            results = EvaluationResults.load(run_dir)
+            results.summary["throughput"] = throughput
+            write_json(run_dir / SUMMARY, results.summary)
+            for table in results.tables():
+                table.write(run_dir / "tables")
+            title = f"{results.name} on {suite}: SR {100 * results.sr:.1f}%, ATF {results.atf:.1f}"
+            cell_chart(results.summary, run_dir / "plots" / "cells.png", title)
+            latency_histogram(results.timings, run_dir / "plots" / "latency.png")
     return results
 
 

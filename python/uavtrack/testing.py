@@ -76,8 +76,12 @@ def _build(
     defects: Iterable[str] = (),
     noise: bool = False,
     target_pose: bool = False,
+    pose_scale: float = 0.0,
 ) -> Path:
-    """Wraps a body computing ``raw`` [B, 25, 4] from ``state`` into a contract model."""
+    """Wraps a body computing ``raw`` [B, 25, 4] from ``state`` into a contract model.
+
+    The optional ``target_pose`` output is ``state * pose_scale``.
+    """
     import onnx
     from onnx import TensorProto, helper
 
@@ -107,7 +111,7 @@ def _build(
     nodes.append(helper.make_node("Identity", [last], [outputs[0].name]))
     if target_pose:
         nodes.append(helper.make_node("Mul", ["state", "pose_scale"], ["target_pose"]))
-        scale = helper.make_tensor("pose_scale", TensorProto.FLOAT, [], [0.0])
+        scale = helper.make_tensor("pose_scale", TensorProto.FLOAT, [], [pose_scale])
         initializers = [*initializers, scale]
     if "wrong-dtype" in defects:  # the nodes read float state
         for node in nodes:
@@ -152,6 +156,7 @@ def constant_policy(
     name: str = "constant",
     noise: bool = False,
     target_pose: bool = False,
+    nan_pose: bool = False,
     defects: Iterable[str] = (),
 ) -> Path:
     """A policy that moves `per_tick` ``[dx, dy, dz, dyaw]`` every tick, whatever it sees.
@@ -162,6 +167,7 @@ def constant_policy(
         name: The ``uavtrack.name`` metadata.
         noise: Declare (and ignore) the optional ``noise`` input.
         target_pose: Add the optional ``target_pose`` output (zeros).
+        nan_pose: Make that output NaN (valid actions, a broken auxiliary head).
         defects: Contract violations to build in (see :data:`DEFECTS`).
     """
     step = np.asarray(per_tick, dtype=np.float32)
@@ -169,7 +175,8 @@ def constant_policy(
     if "nan" in set(defects):
         chunk = np.full((25, 4), np.nan, dtype=np.float32)
     nodes, inits = _expand_chunk(chunk)
-    return _build(path, nodes, inits, name, defects, noise, target_pose)
+    scale = float("nan") if nan_pose else 0.0
+    return _build(path, nodes, inits, name, defects, noise, target_pose or nan_pose, scale)
 
 
 def velocity_policy(path: str | Path, *, name: str = "velocity", noise: bool = False) -> Path:
