@@ -7,11 +7,12 @@ import json
 import os
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .errors import InvalidParameterError, PolicyRuntimeError, UavTrackError
+from .errors import DamagedRunWarning, InvalidParameterError, PolicyRuntimeError, UavTrackError
 from .protocol import CHOICES, PRESETS, describe, resolve_protocol
 from .scoring import BUILTIN_POLICIES, run_builtin, summarize
 from .specs import DISTANCES, TARGET_TYPES, resolve_towns
@@ -233,6 +234,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             f"warning: {invalid} steps had invalid control (NaN, Inf or unreachable actions); "
             "they count as untracked"
         )
+    bad_poses = sum(e.get("target_pose_invalid") or 0 for e in results.episodes)
+    if bad_poses:
+        print(
+            f"warning: {bad_poses} target_pose predictions were NaN or Inf; target_pose_mae "
+            "leaves them out (null where an episode has no finite one)"
+        )
     print()
     print(results.markdown(per_town=False))
     print(
@@ -371,9 +378,28 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """Prints a damaged-file warning as one ``uavtrack: warning:`` line, others as usual."""
+    if issubclass(category, DamagedRunWarning):
+        print(f"uavtrack: warning: {message}", file=sys.stderr)
+    else:
+        _default_show(message, category, filename, lineno, file, line)
+
+
+_default_show = warnings.showwarning
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code (2 for bad input)."""
+    """Entry point; returns the exit code (2 for bad input, 1 for a failure)."""
     args = build_parser().parse_args(argv)
+    previous, warnings.showwarning = warnings.showwarning, _show_warning
     try:
         return int(args.func(args))
     except UavTrackError as e:
@@ -383,12 +409,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         if isinstance(e, PolicyRuntimeError):
             print("uavtrack: finished episodes are kept; rerun with --resume", file=sys.stderr)
         return EXIT_BAD_INPUT if isinstance(e, ValueError) else EXIT_FAILURE
+    except OSError as e:
+        # A file that could not be read or written outside the checked run folder (a report's
+        # --out, a model on a failing disk): the path and the reason, not a traceback.
+        print(f"uavtrack: error: {e}", file=sys.stderr)
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print(
             "uavtrack: interrupted; finished episodes are kept (evaluate: --resume)",
             file=sys.stderr,
         )
         return 130
+    finally:
+        warnings.showwarning = previous
 
 
 if __name__ == "__main__":
