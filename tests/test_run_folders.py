@@ -5,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -148,7 +149,12 @@ def test_dumps_refuses_nothing_it_has_sanitised():
 # 4. Damaged run files ------------------------------------------------------------------------
 
 _DAMAGE = {
-    "not an object": ("episodes.jsonl", 0, b"[1, 2]", "list [1, 2], not an episode object"),
+    "not an object": (
+        "episodes.jsonl",
+        0,
+        b"[1, 2]",
+        "[1, 2] is a JSON list, not an episode object",
+    ),
     "no key": ("episodes.jsonl", 0, None, 'an episode object without its "key"'),
     "not utf-8": ("episodes.jsonl", 0, b'{"key": "\xff\xfe"}', "not UTF-8 text"),
     "not json": ("episodes.jsonl", 0, b'{"key": "seen/Town', "not JSON"),
@@ -262,3 +268,31 @@ def test_the_lock_goes_with_a_killed_process(run, capsys):
 
 def test_run_folder_errors_are_value_errors():
     assert issubclass(RunFolderError, ValueError) and issubclass(DamagedRunError, ValueError)
+
+
+def test_an_evaluation_killed_with_sigkill_resumes_with_nothing_lost(tmp_path):
+    cells = ["--targets", "vehicle,pedestrian", "--distances", "close,far"]
+    argv = ["evaluate", "hover", "--no-progress", *cells, "--episodes-per-cell", "10"]
+    argv += ["--warmup", "0", "--out", str(tmp_path)]
+    killed = subprocess.Popen(
+        [sys.executable, "-m", "uavtrack.cli", *argv, "--run", "killed"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    episodes = tmp_path / "killed" / "episodes.jsonl"
+    try:
+        while killed.poll() is None and not (episodes.exists() and episodes.stat().st_size):
+            time.sleep(0.002)
+    finally:
+        killed.kill()
+        killed.wait()
+    assert cli.main([*argv, "--run", "killed", "--resume"]) == 0
+    assert cli.main([*argv, "--run", "fresh"]) == 0
+    resumed, fresh = (EvaluationResults.load(tmp_path / r) for r in ("killed", "fresh"))
+    strip = [
+        [{k: v for k, v in e.items() if k != "wall_s"} for e in r.episodes]
+        for r in (resumed, fresh)
+    ]
+    assert len(strip[0]) == 40 and strip[0] == strip[1]
+    steps = sum(e["steps"] for e in resumed.episodes)
+    assert resumed.summary["latency"]["steps"] == fresh.summary["latency"]["steps"] == steps

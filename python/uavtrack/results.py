@@ -289,8 +289,14 @@ class EvaluationResults:
     def load(cls, run_dir: str | Path) -> EvaluationResults:
         """Reads a run directory (its summary is rebuilt from the episode lines).
 
+        A damaged ``summary.json`` is rebuilt, with a
+        :class:`~uavtrack.errors.DamagedRunWarning`; latency lines count once per committed
+        episode (:func:`uavtrack.runs.committed_timings`).
+
         Raises:
             InvalidParameterError: `run_dir` holds no run.
+            DamagedRunError: a line of ``episodes.jsonl`` or ``latency.jsonl``, or
+                ``run.json``, cannot be read back (the file, the line and the way out named).
         """
         d = Path(run_dir)
         if not (d / RUN).is_file():

@@ -206,7 +206,7 @@ class RunLock:
 def _missing(value: Any, fields: dict[str, type | tuple[type, ...]], what: str) -> str | None:
     """What is wrong with `value` as a `what` object, or None."""
     if not isinstance(value, dict):
-        return f"{type(value).__name__} {json.dumps(value)[:40]}, not {what} object"
+        return f"{json.dumps(value)[:40]} is a JSON {type(value).__name__}, not {what} object"
     for name, kind in fields.items():
         if name not in value:
             return f'{what} object without its "{name}"'
@@ -270,7 +270,7 @@ def read_jsonl(
         try:
             value = json.loads(text, parse_constant=_no_constant)
         except json.JSONDecodeError as e:
-            problem = f"not JSON ({e.msg} at column {e.colno})"
+            problem = f"not JSON ({e.msg}: column {e.colno})"
             raise DamagedRunError(str(path), n, problem, way_out) from e
         problem = check(value) if check is not None else None
         if problem is not None:
@@ -323,18 +323,18 @@ def read_run(path: Path, episodes: int | None = None) -> dict[str, Any]:
     except OSError as e:
         raise DamagedRunError(str(path), None, f"cannot be read ({_reason(e)})", way_out) from e
     if not data.strip():
-        raise DamagedRunError(str(path), None, "is empty", way_out)
+        raise DamagedRunError(str(path), None, "empty", way_out)
     try:
         value = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
     except UnicodeDecodeError as e:
-        problem = f"is not UTF-8 text (byte {e.start + 1})"
+        problem = f"not UTF-8 text (byte {e.start + 1})"
         raise DamagedRunError(str(path), None, problem, way_out) from e
     except json.JSONDecodeError as e:
-        problem = f"is cut short or not JSON ({e.msg} at line {e.lineno} column {e.colno})"
+        problem = f"cut short or not JSON ({e.msg}: line {e.lineno} column {e.colno})"
         raise DamagedRunError(str(path), e.lineno, problem, way_out) from e
     problem = _missing(value, _RUN_FIELDS, "a run")
     if problem is not None:
-        raise DamagedRunError(str(path), None, f"is {problem}", way_out)
+        raise DamagedRunError(str(path), None, problem, way_out)
     return value
 
 
