@@ -159,6 +159,7 @@ _DAMAGE = {
     "not utf-8": ("episodes.jsonl", 0, b'{"key": "\xff\xfe"}', "not UTF-8 text"),
     "not json": ("episodes.jsonl", 0, b'{"key": "seen/Town', "not JSON"),
     "timing no key": ("latency.jsonl", 0, None, 'a timing object without its "key"'),
+    "unscorable": ("episodes.jsonl", 0, "termination", "an episode line the core cannot score"),
 }
 
 
@@ -167,17 +168,24 @@ def test_a_damaged_line_is_named_with_its_file_and_line(run, capsys, damage):
     name, index, raw, problem = _DAMAGE[damage]
     path = run / name
     lines = path.read_bytes().split(b"\n")
-    if raw is None:
+    if raw is None or isinstance(raw, str):
         obj = json.loads(lines[index])
-        del obj["key"]
+        if raw is None:
+            del obj["key"]
+        else:
+            obj[raw] = "not-a-termination"
         raw = json.dumps(obj).encode()
     lines[index] = raw
     path.write_bytes(b"\n".join(lines))  # still ends in a newline: line 1 is committed
+    episodes = run / "episodes.jsonl"
+    episodes.write_bytes(episodes.read_bytes().split(b"\n")[0] + b"\n")  # one episode to run
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.suffix == ".jsonl"}
     for argv in (["report", str(run)], ["evaluate", "hover", "--no-progress", *CLI_SMALL]):
         extra = ["--out", str(run.parent), "--run", "r", "--resume"] if argv[0] != "report" else []
         assert cli.main(argv + extra) == 2
         err = capsys.readouterr().err
         assert f"{path}, line 1: {problem}" in err and "--overwrite" in err
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.suffix == ".jsonl"} == before
     with pytest.raises(DamagedRunError) as info:
         EvaluationResults.load(run)
     assert info.value.line == 1 and info.value.path == str(path)

@@ -42,7 +42,6 @@ from .results import (
     SUMMARY,
     EvaluationResults,
     RunWriter,
-    order_episodes,
 )
 from .runs import RunLock, read_episodes, read_run, run_folder, write_json
 from .suites import Episode, build_suite
@@ -303,7 +302,8 @@ def _open_run(run_dir: Path, run: dict[str, Any], resume: bool) -> list[dict[str
         raise RunExistsError(
             f"cannot resume {run_dir}: it evaluated {what}, not {now['source']} as it is now"
         )
-    return order_episodes(old, lines)
+    # Every file read back now, before anything runs: a damaged line stops the resume here.
+    return EvaluationResults.load(run_dir).episodes
 
 
 def evaluate(

@@ -314,7 +314,8 @@ class EvaluationResults:
                 str(d / EPISODES),
                 _bad_line(d / EPISODES),
                 f"an episode line the core cannot score ({e})",
-                "delete that line and pass --resume to run its episode again",
+                "delete that line and pass --resume to run its episode again, or --overwrite to "
+                "start the run again",
             ) from e
         summary["throughput"] = read_throughput(d / SUMMARY)
         return cls(d, run, episodes, summary, timings)
