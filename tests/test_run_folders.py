@@ -101,9 +101,9 @@ def test_a_link_that_leads_out_of_out_is_refused(tmp_path, capsys):
 
 
 def test_bad_arguments_are_refused_before_the_folder_is_made(tmp_path):
-    for bad in ({"threads": -1}, {"warmup": -2}, {"videos": -1}, {"batch": 0}):
+    for bad in ({"threads": -1}, {"videos": -1}, {"run": 5}, {"out": 3.5}):
         with pytest.raises(ValueError, match="invalid"):
-            uavtrack.evaluate("hover", out=tmp_path / "out", progress=False, **SMALL, **bad)
+            uavtrack.evaluate("hover", **({"out": tmp_path / "out"} | bad), progress=False, **SMALL)
     assert not (tmp_path / "out").exists()
 
 

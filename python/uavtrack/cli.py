@@ -409,11 +409,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if isinstance(e, PolicyRuntimeError):
             print("uavtrack: finished episodes are kept; rerun with --resume", file=sys.stderr)
         return EXIT_BAD_INPUT if isinstance(e, ValueError) else EXIT_FAILURE
-    except OSError as e:
-        # A file that could not be read or written outside the checked run folder (a report's
-        # --out, a model on a failing disk): the path and the reason, not a traceback.
-        print(f"uavtrack: error: {e}", file=sys.stderr)
-        return EXIT_FAILURE
     except KeyboardInterrupt:
         print(
             "uavtrack: interrupted; finished episodes are kept (evaluate: --resume)",

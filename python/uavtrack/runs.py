@@ -114,6 +114,10 @@ def run_folder(out: str | Path, name: str) -> Path:
         RunFolderError: `name` is not a folder name inside `out`, or a file is in the way, or
             the folder cannot be created there (read-only or virtual file system).
     """
+    if not isinstance(out, str | os.PathLike) or not isinstance(name, str):
+        raise RunFolderError(
+            f"invalid out {out!r} or run {name!r}; expected a path and a folder name (a string)"
+        )
     base = Path(out)
     given = Path(name)
     if not name or "\x00" in name or given.is_absolute() or ".." in given.parts:
