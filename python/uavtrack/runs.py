@@ -159,7 +159,9 @@ class RunLock:
     """The exclusive lock of a run folder, an ``flock`` on its ``.lock`` file.
 
     Entering creates the folder and takes the lock; the operating system releases it when the
-    process ends, however it ends (kill -9 included), so a stale lock file never blocks.
+    process ends, however it ends (kill -9 included), so a stale lock file never blocks. The
+    file stays (removing it would let two processes lock two different files). Without
+    ``fcntl`` (not POSIX) runs are not locked.
     """
 
     def __init__(self, run_dir: Path) -> None:
