@@ -282,9 +282,23 @@ def cmd_prompts(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def version_text() -> str:
+    """``uavtrack --version``: the installed package's version and the Rust core's."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from ._core import __version__ as core_version
+
+    try:
+        package = version("uavtrack")
+    except PackageNotFoundError:  # a source tree on sys.path without installed metadata
+        package = "unknown"
+    return f"uavtrack {package} (core {core_version})"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``uavtrack`` command."""
     p = argparse.ArgumentParser(prog="uavtrack", description=__doc__)
+    p.add_argument("--version", action="version", version=version_text())
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run-expert", help="run the expert / hover baselines and print SR, ATF")
