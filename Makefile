@@ -25,11 +25,13 @@ bench: ## criterion, renderer vs PyBullet, evaluation harness; written to BENCHM
 	$(PYTHON) benchmarks/render_bench.py
 	$(PYTHON) benchmarks/harness_bench.py
 
-lint: ## rustfmt, clippy (warnings are errors), ruff
+lint: ## rustfmt, clippy (warnings are errors), ruff, mypy, stubtest (needs the built extension)
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
 	$(PYTHON) -m ruff check python tests benchmarks docs
 	$(PYTHON) -m ruff format --check python tests benchmarks docs
+	$(PYTHON) -m mypy python/uavtrack
+	$(PYTHON) -m mypy.stubtest uavtrack._core
 
 fmt: ## format Rust and Python sources
 	cargo fmt --all

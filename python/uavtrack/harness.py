@@ -81,6 +81,12 @@ class _Episode:
         self.tokens = policy.tokenize(ep.instruction) if isinstance(policy, OnnxPolicy) else None
         self.noise = noise_rng(int(ep.spec["seed"])) if policy.has_noise else None
 
+    def instruction(self) -> tuple[np.ndarray, np.ndarray]:
+        """The instruction's token ids and mask; only an ONNX policy's episodes have them."""
+        if self.tokens is None:
+            raise TypeError("a built-in policy's episode has no instruction tokens")
+        return self.tokens
+
     def record(self, inference: int, step: int, world: int, warm: bool) -> None:
         self.inference.append(inference)
         self.step.append(step)
@@ -95,7 +101,7 @@ class _Episode:
 
     def finish(self, result: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
         ep = self.ep
-        record = {
+        record: dict[str, Any] = {
             "key": ep.key,
             "suite": ep.suite,
             "group": ep.group,
@@ -133,7 +139,7 @@ def _run_single(
     except PolicyRuntimeError as e:
         raise PolicyRuntimeError(f"{e} (episode {ep.key})") from e
     finally:
-        if video is not None:
+        if video is not None and video_path is not None:
             video.save(video_path)
 
 
@@ -161,11 +167,13 @@ def _run_loop(
             run.record(t1 - t0, t2 - t0, t2 - t1, warm.take())
             _film(video, world, out)
     else:
-        ids, mask = (a[None] for a in run.tokens)
+        ids, mask = (a[None] for a in run.instruction())
         obs = world.observation()
         while not world.done:
             t0 = clock()
-            images = world.images()[None]
+            frames = world.images()
+            assert frames is not None, "an ONNX policy's world renders (needs_images)"
+            images = frames[None]
             noise = run.draw_noise()
             actions, pose, inference = policy.run(
                 images, obs["state"][None], ids, mask, None if noise is None else noise[None]
@@ -196,40 +204,41 @@ def _run_batched(
     actions = np.zeros((n, CHUNK_LEN, 4), dtype=np.float32)
     while any(s is not None for s in slots):
         done = obs["done"]
-        running = [i for i, s in enumerate(slots) if s is not None and not done[i]]
+        live = {i: s for i, s in enumerate(slots) if s is not None and not done[i]}
+        running = list(live)
         t0 = clock()
         if running and isinstance(policy, BuiltinPolicy):
             actions = policy.act_vec(vec)
             inference = clock() - t0
-        elif running:
+        elif running and isinstance(policy, OnnxPolicy):
             idx = np.asarray(running)
             images = vec.images(running)
+            assert images is not None, "an ONNX policy's worlds render (needs_images)"
+            tokens = [live[i].instruction() for i in running]
             ids, mask = pad_tokens(
-                [slots[i].tokens[0] for i in running],
-                [slots[i].tokens[1] for i in running],
-                policy.pad_id,
-                policy.token_length,
+                [t[0] for t in tokens], [t[1] for t in tokens], policy.pad_id, policy.token_length
             )
             noise = None
-            if policy.has_noise:
-                noise = np.stack([slots[i].draw_noise() for i in running])
+            if policy.has_noise:  # then every episode has its noise stream: no draw is None
+                draws = [live[i].draw_noise() for i in running]
+                noise = np.stack([d for d in draws if d is not None])
             try:
                 out, pose, inference = policy.run(images, obs["state"][idx], ids, mask, noise)
             except PolicyRuntimeError as e:
-                keys = ", ".join(slots[i].ep.key for i in running)
+                keys = ", ".join(live[i].ep.key for i in running)
                 raise PolicyRuntimeError(f"{e} (episodes {keys})") from e
             actions[idx] = out
             if pose is not None:
                 err = np.abs(pose - obs["target_pose"][idx]).mean(axis=1)
                 for j, i in enumerate(running):
-                    slots[i].pose_error.append(float(err[j]))
+                    live[i].pose_error.append(float(err[j]))
         if running:
             t1 = clock()
             obs = vec.step(actions)
             t2 = clock()
             is_warm = warm.take()
             for i in running:
-                slots[i].record(inference, t2 - t0, t2 - t1, is_warm)
+                live[i].record(inference, t2 - t0, t2 - t1, is_warm)
         done = obs["done"]
         reset = False
         for i, s in enumerate(slots):
@@ -457,6 +466,7 @@ def _execute(
         with tqdm(
             total=total, initial=count, unit="ep", desc=policy.name, disable=not progress
         ) as bar:
+            stream: Iterator[tuple[dict, dict]]
             if batch == 1:
                 stream = (
                     _run_single(

@@ -122,7 +122,7 @@ def slices_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
                     _fmt(m["with_lookalikes"], 1, 100.0),
                 ]
             )
-            values = ["" if m[k] is None else m[k] for k in MEASURE_COLUMNS]
+            values: list[Any] = ["" if m[k] is None else m[k] for k in MEASURE_COLUMNS]
             for k in (1, 7):  # shares as per cent
                 values[k] = "" if values[k] == "" else 100.0 * values[k]
             csv_rows.append([model, t, d, m["episodes"], m["tracked_episodes"], *values])
@@ -223,7 +223,9 @@ def slices_sr_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
         "atf_hi",
     ]
     md, tex = _interval_notes(counts, unit="slice") if counts else ("", "")
-    edges = next((s["speed_bins"] for _, s in runs if s.get("speed_bins")), {})
+    edges: dict[str, list[str]] = next(
+        (s["speed_bins"] for _, s in runs if s.get("speed_bins")), {}
+    )
     per = "; ".join(f"{t}s {', '.join(edges[t])}" for t in TARGET_TYPES if t in edges)
     bins = (
         f"Speed bins of the target's mean speed over the episode, [lo, hi) m/s: {per}. "

@@ -29,7 +29,7 @@ OUTLINE_MARGIN = 2
 HEADER_PX = 20
 
 
-def _font(size: int) -> ImageFont.ImageFont:
+def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
     return ImageFont.load_default(size=size)
 
 

@@ -170,7 +170,12 @@ class OnnxPolicy:
         Raises:
             PolicyRuntimeError: the model raised, or returned outputs of the wrong shape.
         """
-        feed = {"images": images, "state": state, "instruction_ids": ids, "instruction_mask": mask}
+        feed: dict[str, np.ndarray | None] = {
+            "images": images,
+            "state": state,
+            "instruction_ids": ids,
+            "instruction_mask": mask,
+        }
         if self.has_noise:
             feed["noise"] = noise
         start = time.perf_counter_ns()
