@@ -278,9 +278,9 @@ def read_jsonl(
         except json.JSONDecodeError as e:
             problem = f"not JSON ({e.msg}: column {e.colno})"
             raise DamagedRunError(str(path), n, problem, way_out) from e
-        problem = check(value) if check is not None else None
-        if problem is not None:
-            raise DamagedRunError(str(path), n, problem, way_out)
+        damage = check(value) if check is not None else None
+        if damage is not None:
+            raise DamagedRunError(str(path), n, damage, way_out)
         out.append(value)
     return out
 
@@ -338,9 +338,9 @@ def read_run(path: Path, episodes: int | None = None) -> dict[str, Any]:
     except json.JSONDecodeError as e:
         problem = f"cut short or not JSON ({e.msg}: line {e.lineno} column {e.colno})"
         raise DamagedRunError(str(path), e.lineno, problem, way_out) from e
-    problem = _missing(value, _RUN_FIELDS, "a run")
-    if problem is not None:
-        raise DamagedRunError(str(path), None, problem, way_out)
+    damage = _missing(value, _RUN_FIELDS, "a run")
+    if damage is not None:
+        raise DamagedRunError(str(path), None, damage, way_out)
     return value
 
 

@@ -31,7 +31,7 @@ fn main() {
     while !w.done() {
         let c = policy.act(&mut w);
         let o = w.step(&c).unwrap();
-        if o.step % every == 0 || !o.score.tracked || o.done() {
+        if o.step.is_multiple_of(every) || !o.score.tracked || o.done() {
             println!(
                 "{:3} uav ({:7.1},{:7.1},{:5.1},{:5.2}) tgt ({:7.1},{:7.1},{:4.1},{:5.2}) d {:5.1} fov {} vis {:.2} tr {} miss {} {:?} {:?} rel {:?}",
                 o.step, o.uav.x, o.uav.y, o.uav.z, o.uav.yaw, o.target_world.x, o.target_world.y, o.target_world.z, o.target_world.yaw,
