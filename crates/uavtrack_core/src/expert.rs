@@ -526,6 +526,7 @@ fn slide_path(town: &Town, from: Vec3, motion: Vec3, radius: f32) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::actors::Actors;
     use crate::uav::UavLimits;
 
     #[test]
@@ -549,11 +550,63 @@ mod tests {
         );
     }
 
+    /// A car of box `half` parked (yaw 0) with its centre level with `p` on the side `dir`
+    /// (a unit axis) of it, `gap` metres clear of the UAV's ball.
+    fn car_beside(actors: &mut Actors, p: Vec3, dir: Vec3, gap: f32, radius: f32) -> usize {
+        let mut attrs = crate::actors::sample_vehicle_attributes(&mut Rng::new(1));
+        attrs.kind = crate::actors::ActorKind::Car;
+        attrs.size = [4.6, 1.8, 1.45];
+        let half = Vec3::new(2.3, 0.9, 0.725);
+        let c = p + dir * (half.dot(dir.abs()) + radius + gap);
+        actors.park(attrs, Pose4::new(c.x, c.y, c.z, 0.0))
+    }
+
     #[test]
-    fn repulsion_is_capped() {
-        assert!(push(0.0, MARGIN_VEHICLE) <= APF_MAX_REPULSION);
-        assert!(push(-1.0, MARGIN_VEHICLE) <= APF_MAX_REPULSION);
-        assert_eq!(push(10.0, MARGIN_STATIC), 0.0);
+    fn summed_repulsion_is_capped() {
+        let town = Town::get("Town05").unwrap();
+        let radius = UavLimits::default().radius;
+        // 3 m over a road where no static geometry is within the APF's reach, so that only
+        // the cars push.
+        let p = (0..200)
+            .map(|k| town.lane_point(0, 0, k as f32) + Vec3::new(0.0, 0.0, 3.0))
+            .find(|p| {
+                town.scene
+                    .nearest(*p, radius + MARGIN_STATIC + APF_INFLUENCE)
+                    .is_none()
+            })
+            .unwrap();
+        assert_eq!(apf(&town, &[], p, 0.0, radius).0, Vec3::ZERO);
+        // Each car alone (at rest: both look-ahead poses coincide) pushes with 0.72 of the cap;
+        // three on three sides sum to about 1.6 times it.
+        let mut actors = Actors::default();
+        for dir in [Vec3::X, -Vec3::X, -Vec3::Y] {
+            car_beside(&mut actors, p, dir, 0.8, radius);
+        }
+        let near: Vec<&Actor> = actors.list.iter().collect();
+        let single = apf(&town, &near[..1], p, 0.0, radius).0.length();
+        assert!(
+            single > 0.6 * APF_MAX_REPULSION && single < APF_MAX_REPULSION,
+            "{single}"
+        );
+        let (force, close) = apf(&town, &near, p, 0.0, radius);
+        assert!(close);
+        assert!(
+            (force.length() - APF_MAX_REPULSION).abs() < 1e-4,
+            "summed force {} not capped at {APF_MAX_REPULSION}",
+            force.length()
+        );
+        // Away from the cars (the side ones cancel) and up, over them.
+        assert!(
+            force.x.abs() < 1e-4 && force.y > 0.0 && force.z > 0.0,
+            "{force:?}"
+        );
+        // A farther car pushes less; none beyond the influence.
+        let mut far = Actors::default();
+        car_beside(&mut far, p, -Vec3::Y, 1.6, radius);
+        car_beside(&mut far, p, Vec3::Y, 2.1, radius);
+        let weak = apf(&town, &[&far.list[0]], p, 0.0, radius).0.length();
+        assert!(weak > 0.0 && weak < 0.2 * APF_MAX_REPULSION, "{weak}");
+        assert_eq!(apf(&town, &[&far.list[1]], p, 0.0, radius).0, Vec3::ZERO);
         assert!(push(0.2, MARGIN_PEDESTRIAN) > push(1.0, MARGIN_PEDESTRIAN));
     }
 }
