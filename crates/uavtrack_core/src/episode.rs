@@ -536,13 +536,39 @@ mod tests {
 
     #[test]
     fn weather_in_the_papers_ranges() {
+        // The paper's ranges typed out here (appendix "Domain Randomization"), not read from
+        // WEATHER_RANGES, so a wrong table fails instead of validating against itself.
+        let paper: [(&str, f32, f32); 9] = [
+            ("cloudiness", 0.0, 35.0),
+            ("precipitation", 0.0, 40.0),
+            ("precipitation_deposits", 0.0, 30.0),
+            ("wind_intensity", 0.0, 10.0),
+            ("fog_density", 0.0, 30.0),
+            ("fog_distance", 100.0, 200.0),
+            ("wetness", 0.0, 10.0),
+            ("sun_azimuth_angle", 0.0, 360.0),
+            ("sun_altitude_angle", -5.0, 90.0),
+        ];
+        const N: usize = 400;
+        const BINS: usize = 5;
         let mut rng = Rng::new(5);
-        for _ in 0..200 {
+        let mut counts = [[0usize; BINS]; 9];
+        for _ in 0..N {
             let w = Weather::sample(&mut rng);
             w.validate().unwrap();
-            // The range's ends are the paper's, not only whatever the sampler drew from.
-            assert!((-5.0..=90.0).contains(&w.sun_altitude_angle));
-            assert!((100.0..=200.0).contains(&w.fog_distance));
+            for (k, ((name, lo, hi), v)) in paper.iter().zip(w.values()).enumerate() {
+                assert!(
+                    (*lo..=*hi).contains(&v),
+                    "{name} = {v} outside [{lo}, {hi}]"
+                );
+                let bin = (((v - lo) / (hi - lo)) * BINS as f32) as usize;
+                counts[k][bin.min(BINS - 1)] += 1;
+            }
+        }
+        // Spread over the whole range: each fifth holds a fair share of the uniform draws
+        // (80 expected; 40 is over 4 standard deviations below).
+        for ((name, _, _), c) in paper.iter().zip(&counts) {
+            assert!(c.iter().all(|&n| n >= N / BINS / 2), "{name} bins {c:?}");
         }
     }
 }
