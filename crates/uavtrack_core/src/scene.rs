@@ -169,11 +169,6 @@ impl StaticScene {
             .min_by(f32::total_cmp)
     }
 
-    /// Whether the segment from `a` to `b` is free of static geometry.
-    pub fn segment_clear(&self, a: Vec3, b: Vec3) -> bool {
-        self.cast_ray(a, b - a, 1.0).is_none()
-    }
-
     /// Sweeps a ball of `radius` from `pos` by `motion`; the first hit as a fraction of `motion`.
     /// A ball that starts in contact always hits at 0.
     pub fn cast_ball(&self, pos: Vec3, radius: f32, motion: Vec3) -> Option<StaticHit> {

@@ -542,12 +542,6 @@ impl Town {
     pub fn edge_class(&self, e: usize) -> RoadClass {
         self.roads[self.lane_edges[e].road].class
     }
-
-    pub fn total_lane_length(&self) -> f32 {
-        (0..self.lane_edges.len())
-            .map(|e| self.edge_length(e))
-            .sum()
-    }
 }
 
 #[cfg(test)]
