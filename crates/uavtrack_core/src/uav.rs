@@ -184,7 +184,9 @@ impl Uav {
     }
 }
 
-fn cast_against_actors(
+/// Sweeps the UAV's ball from `pos` by `motion` against every actor's box (a sphere pre-test
+/// skips the far ones); the first contact as a fraction of `motion` and what was hit.
+pub fn cast_against_actors(
     pos: Vec3,
     motion: Vec3,
     radius: f32,
