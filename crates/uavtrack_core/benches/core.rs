@@ -1,5 +1,6 @@
 //! Criterion benchmarks of the core, each beside a peer measured in the same run:
-//! - world ticks (50 actors + UAV): hovering UAV against the actors-only tick;
+//! - world ticks (50 actors + UAV): hovering UAV against the actors-only tick, and the
+//!   actors-only tick against itself plus the rapier body writes it no longer does;
 //! - visibility: rapier's BVH query pipeline against a brute-force loop over every collider;
 //! - actor queries (one step: 5 ticks of the UAV's point test and ball sweep against the 50
 //!   actors, then the 9 visibility rays): the linear scan with its sphere pre-test against a
@@ -17,7 +18,7 @@ use rapier3d::parry::query::{DefaultQueryDispatcher, ShapeCastOptions};
 use rapier3d::parry::shape::{Ball, Cuboid};
 use rapier3d::prelude::{
     BroadPhaseBvh, ColliderBuilder, ColliderHandle, ColliderSet, IntegrationParameters,
-    QueryFilter, Ray, RigidBodySet,
+    QueryFilter, Ray, RigidBodyBuilder, RigidBodyHandle, RigidBodySet,
 };
 use std::hint::black_box;
 use std::time::Duration;
@@ -62,6 +63,28 @@ fn world_ticks(c: &mut Criterion) {
     let mut rng = Rng::new(3);
     g.bench_function("actors_only", |b| {
         b.iter(|| world.actors.tick(&town, 0.04, &mut rng))
+    });
+    // The peer: the same tick plus what the actors did until their rapier kinematic bodies were
+    // removed (nothing read them): every body's pose and velocity written after each tick.
+    let mut bodies = RigidBodySet::new();
+    let handles: Vec<RigidBodyHandle> = world
+        .actors
+        .list
+        .iter()
+        .map(|_| bodies.insert(RigidBodyBuilder::kinematic_position_based().build()))
+        .collect();
+    g.bench_function("actors_and_removed_body_writes", |b| {
+        b.iter(|| {
+            world.actors.tick(&town, 0.04, &mut rng);
+            for (h, a) in handles.iter().zip(&world.actors.list) {
+                if let Some(body) = bodies.get_mut(*h) {
+                    let pose = actor_pose(a);
+                    body.set_next_kinematic_position(pose);
+                    body.set_position(pose, false);
+                    body.set_linvel(a.velocity, false);
+                }
+            }
+        })
     });
     // A step is 5 ticks (actors and UAV) plus scoring; throughput is counted in ticks.
     const STEPS: u64 = 20;

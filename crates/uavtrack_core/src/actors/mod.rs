@@ -1,6 +1,8 @@
 //! Vehicles and pedestrians: their attributes (from which instructions are phrased) and their
-//! motion (lane following with speed profiles and car following; walking, crossing, pausing),
-//! held as rapier kinematic bodies.
+//! motion (lane following with speed profiles and car following; walking, crossing, pausing).
+//! The UAV's collision queries and the visibility rays test the actors' boxes by a linear scan
+//! with a sphere pre-test: with 50 actors that beats refreshing a BVH every tick (see the
+//! `actor_queries` benchmarks).
 
 use crate::colors::{color_name, BICYCLE_PAINTS, CAR_PAINTS, MOTORCYCLE_PAINTS};
 use crate::geometry::{Pose4, Vec3};
@@ -13,8 +15,6 @@ use motion::{
 pub use motion::{PedestrianMotion, VehicleMotion};
 
 mod motion;
-use rapier3d::math::{Pose, Rot3};
-use rapier3d::prelude::{RigidBodyBuilder, RigidBodyHandle, RigidBodySet};
 use serde::{Deserialize, Serialize};
 
 pub use crate::protocol::{N_PEDESTRIANS, N_VEHICLES};
@@ -234,7 +234,6 @@ pub struct Actor {
     pub velocity: Vec3,
     pub half: Vec3,
     pub motion: Motion,
-    pub body: RigidBodyHandle,
 }
 
 impl Actor {
@@ -292,18 +291,16 @@ impl Actor {
     }
 }
 
-/// All actors of an episode and their kinematic bodies (none by default: a hand-made scene
-/// adds its own with [`Actors::park`]).
+/// All actors of an episode (none by default: a hand-made scene adds its own with
+/// [`Actors::park`]).
 #[derive(Clone, Default)]
 pub struct Actors {
     pub list: Vec<Actor>,
-    pub bodies: RigidBodySet,
 }
 
 impl Actors {
     /// Spawns the episode's vehicles and pedestrians (deterministic in `rng`).
     pub fn spawn(town: &Town, rng: &mut Rng) -> Actors {
-        let mut bodies = RigidBodySet::new();
         let mut list = Vec::with_capacity(N_VEHICLES + N_PEDESTRIANS);
         let lengths: Vec<f32> = (0..town.lane_edges.len())
             .map(|e| town.edge_length(e))
@@ -335,7 +332,7 @@ impl Actors {
                 stop_for: 0.0,
                 stopped: 0.0,
             };
-            list.push(Self::make(&mut bodies, attrs, Motion::Vehicle(motion)));
+            list.push(Self::make(attrs, Motion::Vehicle(motion)));
         }
         let walk = &town.walk;
         let walk_edges: Vec<(usize, usize)> = (0..walk.nodes.len())
@@ -365,9 +362,9 @@ impl Actors {
                 pause: 0.0,
                 crossing: false,
             };
-            list.push(Self::make(&mut bodies, attrs, Motion::Pedestrian(motion)));
+            list.push(Self::make(attrs, Motion::Pedestrian(motion)));
         }
-        let mut actors = Actors { list, bodies };
+        let mut actors = Actors { list };
         for i in 0..actors.list.len() {
             actors.place(town, i);
         }
@@ -379,43 +376,37 @@ impl Actors {
                 a.velocity = Vec3::new(c * v.speed, s * v.speed, 0.0);
             }
         }
-        actors.sync_bodies();
         actors
     }
 
     /// Adds an actor that never moves by itself ([`Motion::Parked`]), its box of `attrs.size`
     /// centred at `pose` (z = half its height stands it on the ground); returns its index.
     pub fn park(&mut self, attrs: Attributes, pose: Pose4) -> usize {
-        let mut actor = Self::make(&mut self.bodies, attrs, Motion::Parked);
+        let mut actor = Self::make(attrs, Motion::Parked);
         actor.pose = pose;
         self.list.push(actor);
-        self.sync_bodies();
         self.list.len() - 1
     }
 
-    /// Moves actor `i` to `pose` at once (a hand-made scene's "moved aside"), at rest, with its
-    /// body kept in step.
+    /// Moves actor `i` to `pose` at once (a hand-made scene's "moved aside"), at rest.
     pub fn set_pose(&mut self, i: usize, pose: Pose4) {
         let a = &mut self.list[i];
         a.pose = pose;
         a.velocity = Vec3::ZERO;
-        self.sync_bodies();
     }
 
-    fn make(bodies: &mut RigidBodySet, attrs: Attributes, motion: Motion) -> Actor {
+    fn make(attrs: Attributes, motion: Motion) -> Actor {
         let half = Vec3::new(
             attrs.size[0] * 0.5,
             attrs.size[1] * 0.5,
             attrs.size[2] * 0.5,
         );
-        let body = bodies.insert(RigidBodyBuilder::kinematic_position_based().build());
         Actor {
             attrs,
             pose: Pose4::default(),
             velocity: Vec3::ZERO,
             half,
             motion,
-            body,
         }
     }
 
@@ -428,17 +419,6 @@ impl Actors {
             Motion::Parked => return,
         };
         a.pose = Pose4::new(x, y, a.half.z, yaw);
-    }
-
-    fn sync_bodies(&mut self) {
-        for a in &self.list {
-            if let Some(b) = self.bodies.get_mut(a.body) {
-                let pose = Pose::from_parts(a.pose.position(), Rot3::from_rotation_z(a.pose.yaw));
-                b.set_next_kinematic_position(pose);
-                b.set_position(pose, false);
-                b.set_linvel(a.velocity, false);
-            }
-        }
     }
 
     /// Re-draws distractors that share the target's phrase, keeping such look-alikes the
@@ -466,7 +446,6 @@ impl Actors {
                 }
             }
         }
-        self.sync_bodies();
     }
 
     /// Advances every actor by `dt` seconds.
@@ -487,7 +466,6 @@ impl Actors {
             let a = &mut self.list[i];
             a.velocity = (a.pose.position() - before.position()) / dt;
         }
-        self.sync_bodies();
     }
 }
 
@@ -508,7 +486,6 @@ mod tests {
         let vehicles = actors.list.iter().filter(|a| a.is_vehicle()).count();
         assert_eq!(vehicles, N_VEHICLES);
         assert_eq!(actors.list.len() - vehicles, N_PEDESTRIANS);
-        assert_eq!(actors.bodies.len(), actors.list.len());
         for a in &actors.list {
             if a.attrs.age == Some(AgeBracket::Child) {
                 assert!(a.attrs.size[2] < 1.4);

@@ -5,7 +5,6 @@ use crate::actors::{sample_pedestrian_attributes, sample_vehicle_attributes, Act
 use crate::geometry::Vec3;
 use crate::rng::Rng;
 use crate::scoring::Termination;
-use rapier3d::prelude::{RigidBodyBuilder, RigidBodySet};
 
 fn step(tracked: bool, distance: f32) -> StepScore {
     StepScore {
@@ -112,14 +111,12 @@ fn actor(kind: ActorKind, x: f32, y: f32, half: Vec3) -> Actor {
     };
     attrs.kind = kind;
     attrs.color = [220, 20, 20];
-    let mut bodies = RigidBodySet::new();
     Actor {
         attrs,
         pose: Pose4::new(x, y, half.z, 0.0),
         velocity: Vec3::ZERO,
         half,
         motion: Motion::Parked,
-        body: bodies.insert(RigidBodyBuilder::kinematic_position_based().build()),
     }
 }
 

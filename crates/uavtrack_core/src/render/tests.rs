@@ -2,20 +2,17 @@
 use super::*;
 use crate::actors::{sample_vehicle_attributes, Motion};
 use crate::rng::Rng;
-use rapier3d::prelude::{RigidBodyBuilder, RigidBodySet};
 
 fn red_box_actor(x: f32, y: f32) -> Actor {
     let mut attrs = sample_vehicle_attributes(&mut Rng::new(1));
     attrs.kind = crate::actors::ActorKind::Car;
     attrs.color = [220, 20, 20];
-    let mut bodies = RigidBodySet::new();
     Actor {
         attrs,
         pose: Pose4::new(x, y, 0.75, 0.0),
         velocity: Vec3::ZERO,
         half: Vec3::new(2.2, 0.9, 0.75),
         motion: Motion::Parked,
-        body: bodies.insert(RigidBodyBuilder::kinematic_position_based().build()),
     }
 }
 
