@@ -157,6 +157,9 @@ def test_vec_env_thread_count_does_not_matter():
 
 def test_core_calls_release_the_gil(vehicle_spec):
     import threading
+    import time
+
+    from uavtrack import _core
 
     counter = [0]
     stop = threading.Event()
@@ -168,14 +171,29 @@ def test_core_calls_release_the_gil(vehicle_spec):
     t = threading.Thread(target=spin)
     t.start()
     try:
+        # The spinner's own rate while the main thread sleeps (time.sleep releases the GIL).
         before = counter[0]
-        # One long call into Rust: a held GIL would freeze the counting thread throughout.
-        uavtrack.run_builtin([vehicle_spec] * 6, "expert", threads=1)
+        t0 = time.perf_counter()
+        time.sleep(0.3)
+        rate = (counter[0] - before) / (time.perf_counter() - t0)
+        # One long call straight into Rust, its inputs prepared beforehand, so that no Python
+        # work of a wrapper lies inside the window. A held GIL would let the spinner run only
+        # for a switch interval or two (5 ms each) at the ends of the call.
+        texts = [uavtrack.spec_to_json(vehicle_spec)] * 48
+        before = counter[0]
+        t0 = time.perf_counter()
+        _core.run_builtin(texts, "expert", 1)
+        elapsed = time.perf_counter() - t0
         during = counter[0] - before
     finally:
         stop.set()
         t.join()
-    assert during > 10_000, during
+    assert elapsed > 0.3, f"the call took only {elapsed:.3f} s; the test needs a longer one"
+    # Released, the spinner keeps a fair share of its rate (less on busy cores); held, it
+    # gets a switch interval or two: 0.004 of its rate over a 1 s call when enter_core was
+    # made to keep the GIL, against about 1.0 with the release.
+    share = during / (rate * elapsed)
+    assert share > 0.15, f"the spinner ran at {share:.3f} of its rate during the core call"
 
 
 def test_world_parameters_are_checked(vehicle_spec):
