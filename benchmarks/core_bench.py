@@ -22,11 +22,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sections import write_section  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-CRITERION = ROOT / "target" / "criterion"
+CRITERION = Path(os.environ.get("CARGO_TARGET_DIR") or ROOT / "target") / "criterion"
 
 # (row label, benchmark id, peer id, unit label)
 ROWS = [
-    ("actor tick, 50 actors", "world_tick/actors_only", None, "ticks/s"),
+    (
+        "actor tick, 50 actors",
+        "world_tick/actors_only",
+        "world_tick/actors_and_removed_body_writes",
+        "ticks/s",
+    ),
+    (
+        "actor tick + the rapier body writes removed in item 15 (peer)",
+        "world_tick/actors_and_removed_body_writes",
+        None,
+        "ticks/s",
+    ),
     (
         "world tick: actors + UAV (shape casts) + scoring",
         "world_tick/actors_uav_and_scoring",
@@ -44,6 +55,31 @@ ROWS = [
         "visibility/brute_force_static_scene",
         None,
         "checks/s",
+    ),
+    (
+        "actor queries of a step, linear scan with sphere pre-test",
+        "actor_queries/scan",
+        "actor_queries/bvh_refit_every_tick",
+        "steps/s",
+    ),
+    (
+        "actor queries of a step, rapier pipeline over actor colliders refreshed per tick (peer)",
+        "actor_queries/bvh_refit_every_tick",
+        None,
+        "steps/s",
+    ),
+    (
+        "actor queries alone, rapier pipeline (no refresh)",
+        "actor_queries/bvh_queries_only",
+        "actor_queries/scan_queries_only",
+        "steps/s",
+    ),
+    ("actor queries alone, scan (peer)", "actor_queries/scan_queries_only", None, "steps/s"),
+    (
+        "bare parry BVH refit of the 50 boxes alone, no queries",
+        "actor_queries/bare_bvh_refit_only",
+        "actor_queries/scan",
+        "steps/s",
     ),
     ("expert evaluation, 1 thread", "closed_loop/episodes_expert_1_threads", None, "steps/s"),
     (
@@ -85,8 +121,10 @@ def table() -> str:
         "",
         f"Measured {date.today().isoformat()} on {os.cpu_count()} cores ({cpu}). A step is one "
         "observation: 5 control ticks of all 50 actors and the UAV, then visibility and scoring; "
-        "expert steps include the expert's 25-tick plan. The ratio column compares each row "
-        "with its peer from the same run.",
+        "expert steps include the expert's 25-tick plan. An actor-query step is the UAV's "
+        "point test and ball sweep against the 50 actors after each of 5 ticks plus the 9 "
+        "visibility rays, replayed from 40 steps of an expert episode. The ratio column "
+        "compares each row with its peer from the same run.",
         "",
         "| benchmark | rate | peer | ratio |",
         "|---|---:|---|---:|",
