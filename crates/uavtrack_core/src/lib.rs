@@ -18,6 +18,7 @@ pub mod runner;
 pub mod scene;
 pub mod scoring;
 pub mod suite;
+pub mod summary;
 pub mod town;
 pub mod uav;
 pub mod visibility;

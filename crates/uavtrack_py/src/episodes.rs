@@ -6,17 +6,13 @@ use crate::world::config;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use serde_json::{json, Value};
+use serde_json::json;
 use uavtrack_core::actors::TargetType;
 use uavtrack_core::episode::EpisodeSpec;
 use uavtrack_core::geometry::{CameraModel, Pose4, Vec3};
-use uavtrack_core::intervals::INTERVAL_METHOD;
-use uavtrack_core::measures::slices;
 use uavtrack_core::protocol::Protocol;
 use uavtrack_core::runner::{run_episodes, BuiltinPolicy};
-use uavtrack_core::scoring::{
-    aggregate_by, aggregate_keyed, DistanceCategory, EpisodeResult, Outcome,
-};
+use uavtrack_core::scoring::{aggregate_keyed, DistanceCategory, EpisodeResult, Outcome};
 use uavtrack_core::{CoreError, Result};
 
 /// Samples an episode spec under a protocol (JSON; the default preset if None); returns it as JSON.
@@ -93,17 +89,6 @@ pub fn run_builtin(
     })
 }
 
-fn group_json<K: Ord + std::fmt::Display>(
-    results: &[EpisodeResult],
-    key: impl Fn(&EpisodeResult) -> K,
-) -> Value {
-    let map: serde_json::Map<String, Value> = aggregate_by(results, key)
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), json!(v)))
-        .collect();
-    Value::Object(map)
-}
-
 /// SR / ATF with 95% intervals over episode results (JSON lines), overall and per town, target
 /// type, distance and cell, and how the intervals were made (`intervals`); with the measures'
 /// means overall and per cell (`measures`), SR / ATF by speed bin (`by_speed`, bins in
@@ -117,20 +102,7 @@ pub fn summarize(py: Python<'_>, result_jsons: Vec<String>) -> PyResult<String> 
         })
         .collect::<Result<_>>()
         .py_err(py)?;
-    let overall = uavtrack_core::scoring::aggregate(&results);
-    let mut out = json!({
-        "overall": overall,
-        "by_town": group_json(&results, |r| r.town.clone()),
-        "by_target": group_json(&results, |r| r.target_type.as_str()),
-        "by_distance": group_json(&results, |r| r.distance.as_str()),
-        "by_cell": group_json(&results, |r| format!("{}/{}", r.target_type.as_str(), r.distance.as_str())),
-        "by_town_cell": group_json(&results, |r| format!("{}/{}/{}", r.town, r.target_type.as_str(), r.distance.as_str())),
-        "intervals": INTERVAL_METHOD,
-    });
-    if let (Value::Object(map), Value::Object(slices)) = (&mut out, json!(slices(&results))) {
-        map.extend(slices);
-    }
-    Ok(out.to_string())
+    Ok(serde_json::to_string(&uavtrack_core::summary::summarize(&results)).unwrap_or_default())
 }
 
 /// SR / ATF with 95% intervals per group: episode `i` (its success, tracked steps and collision)
