@@ -328,6 +328,25 @@ impl World {
         render_camera_into(&scene, &self.config.camera, &self.uav.pose, opts, frame);
     }
 
+    /// Seconds to render the current view `frames` times, frame-parallel on `threads` threads
+    /// (0 = all cores), after one frame that warms the static mesh cache: the renderer's
+    /// throughput without Python in the loop.
+    pub fn time_renders(&self, opts: &RenderOptions, frames: usize, threads: usize) -> Result<f64> {
+        use rayon::prelude::*;
+        self.render(opts);
+        let pool = crate::runner::pool(threads)?;
+        let t0 = std::time::Instant::now();
+        pool.install(|| {
+            (0..frames)
+                .into_par_iter()
+                .for_each_init(Frame::default, |frame, _| {
+                    self.render_into(opts, frame);
+                    std::hint::black_box(&frame.rgb);
+                })
+        });
+        Ok(t0.elapsed().as_secs_f64())
+    }
+
     /// A top-down map of the town (north up, `size` pixels square) with the actors, the target
     /// ringed and the UAV as an arrow.
     pub fn render_topdown(&self, size: usize) -> Frame {

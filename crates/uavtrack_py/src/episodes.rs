@@ -234,7 +234,6 @@ pub fn benchmark_render(
     native: bool,
     threads: usize,
 ) -> PyResult<f64> {
-    use rayon::prelude::*;
     enter_core(py, || {
         let world = uavtrack_core::world::World::new(
             EpisodeSpec::from_json(spec_json)?,
@@ -244,18 +243,6 @@ pub fn benchmark_render(
             native,
             ..Default::default()
         };
-        world.render(&opts); // warm the static mesh cache
-        let pool = uavtrack_core::runner::pool(threads)?;
-        let t0 = std::time::Instant::now();
-        pool.install(|| {
-            (0..frames).into_par_iter().for_each_init(
-                uavtrack_core::render::Frame::default,
-                |frame, _| {
-                    world.render_into(&opts, frame);
-                    std::hint::black_box(&frame.rgb);
-                },
-            )
-        });
-        Ok(t0.elapsed().as_secs_f64())
+        world.time_renders(&opts, frames, threads)
     })
 }
