@@ -26,6 +26,10 @@ use crate::visibility::{target_visibility, Visibility};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
+/// Sides of a top-down map, pixels: smaller shows nothing, larger is a mistake, not a map.
+pub const TOPDOWN_MIN_PX: usize = 64;
+pub const TOPDOWN_MAX_PX: usize = 8192;
+
 /// One action chunk: `CHUNK_LEN` x `[dx, dy, dz, dyaw]`.
 pub type Chunk = [[f32; 4]; CHUNK_LEN];
 
@@ -349,7 +353,14 @@ impl World {
 
     /// A top-down map of the town (north up, `size` pixels square) with the actors, the target
     /// ringed and the UAV as an arrow.
-    pub fn render_topdown(&self, size: usize) -> Frame {
+    pub fn render_topdown(&self, size: usize) -> Result<Frame> {
+        if !(TOPDOWN_MIN_PX..=TOPDOWN_MAX_PX).contains(&size) {
+            return Err(crate::error::invalid(
+                "size",
+                size,
+                &format!("a side in [{TOPDOWN_MIN_PX}, {TOPDOWN_MAX_PX}] pixels"),
+            ));
+        }
         let mesh = static_mesh(&self.town);
         let b = self.town.bounds;
         let metres_per_px = (b[2] - b[0]).max(b[3] - b[1]) / size as f32;
@@ -370,7 +381,7 @@ impl World {
             overlay: Some(&markers),
             frame_seed: 0,
         };
-        render_topdown(&scene, size)
+        Ok(render_topdown(&scene, size))
     }
 
     fn visibility(&self) -> Visibility {

@@ -124,16 +124,8 @@ impl PyWorld {
         py: Python<'py>,
         size: usize,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        if !(64..=8192).contains(&size) {
-            return Err(uavtrack_core::CoreError::InvalidParameter {
-                name: "size".into(),
-                got: size.to_string(),
-                expected: "a side in [64, 8192] pixels".into(),
-            })
-            .py_err(py);
-        }
         let world = &self.inner;
-        let frame = enter_core(py, || Ok(world.render_topdown(size)))?;
+        let frame = enter_core(py, || world.render_topdown(size))?;
         rgb_to_py(py, frame)
     }
 
