@@ -10,7 +10,7 @@
 //! car; the earlier reading took units of 3.9 m about the centre. The (X, Y) offset is then
 //! turned about the target by the sampled yaw, and the UAV faces the target.
 
-use crate::actors::{Actors, TargetType};
+use crate::actors::{Actor, Actors, TargetType};
 use crate::error::{invalid, CoreError, Result};
 use crate::geometry::{CameraModel, Pose4, Vec3};
 use crate::protocol::{start_row, Distractors, Protocol, StartOrigin, StartReading, UAV_RADIUS_M};
@@ -150,10 +150,11 @@ impl InitialOffset {
         Vec3::new(c * x - s * y, s * x + c * y, z)
     }
 
-    /// The anchor pose for a target at `centre` heading `heading`: the offset point, facing it.
-    pub fn anchor(&self, reading: &StartReading, centre: Vec3, heading: f32, half: Vec3) -> Pose4 {
-        let o = self.metres_in_target_frame(reading, half);
-        let frame = Pose4::new(centre.x, centre.y, centre.z, heading);
+    /// The anchor pose for `target` where it is now: the offset point, facing its centre.
+    pub fn anchor(&self, reading: &StartReading, target: &Actor) -> Pose4 {
+        let o = self.metres_in_target_frame(reading, target.half);
+        let centre = target.pose.position();
+        let frame = Pose4::new(centre.x, centre.y, centre.z, target.pose.yaw);
         let p = frame.body_to_world(o);
         let yaw = (centre.y - p.y).atan2(centre.x - p.x);
         Pose4::new(p.x, p.y, p.z, yaw)
@@ -329,7 +330,7 @@ impl EpisodeSpec {
             let t = &actors.list[target];
             for _ in 0..30 {
                 let offset = InitialOffset::sample(target_type, distance, &mut rng);
-                let pose = offset.anchor(&protocol.start, t.pose.position(), t.pose.yaw, t.half);
+                let pose = offset.anchor(&protocol.start, t);
                 if !start_is_valid(&town, &actors, target, &pose, d_max, protocol.min_altitude) {
                     continue;
                 }
@@ -455,12 +456,7 @@ mod tests {
                     let actors = episode_actors(&t, seed, spec.target, &spec.protocol);
                     let target = &actors.list[spec.target];
                     assert_eq!(target.attrs.kind.target_type(), tt);
-                    let pose = spec.offset.anchor(
-                        &spec.protocol.start,
-                        target.pose.position(),
-                        target.pose.yaw,
-                        target.half,
-                    );
+                    let pose = spec.offset.anchor(&spec.protocol.start, target);
                     assert!(start_is_valid(
                         &t,
                         &actors,

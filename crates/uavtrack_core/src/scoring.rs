@@ -228,6 +228,39 @@ pub struct EpisodeResult {
     pub measures: Measures,
 }
 
+#[cfg(test)]
+impl EpisodeResult {
+    /// A finished 500-step episode for aggregation tests: lost or a success, with the
+    /// tracked steps given and no measures.
+    pub(crate) fn finished(
+        town: &str,
+        target_type: TargetType,
+        distance: DistanceCategory,
+        tracked_steps: u32,
+        success: bool,
+    ) -> Self {
+        Self {
+            town: town.into(),
+            seed: 0,
+            target_type,
+            distance,
+            instruction: String::new(),
+            steps: 500,
+            tracked_steps,
+            success,
+            termination: if success {
+                Termination::Success
+            } else {
+                Termination::Lost
+            },
+            collision: false,
+            contact_steps: 0,
+            invalid_controls: 0,
+            measures: Measures::default(),
+        }
+    }
+}
+
 /// What aggregation needs of one episode.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Outcome {
@@ -455,24 +488,14 @@ mod tests {
 
     #[test]
     fn aggregates_known_sr_and_atf() {
-        let mk = |town: &str, tracked: u32, success: bool| EpisodeResult {
-            town: town.into(),
-            seed: 0,
-            target_type: TargetType::Vehicle,
-            distance: DistanceCategory::Close,
-            instruction: String::new(),
-            steps: 500,
-            tracked_steps: tracked,
-            success,
-            termination: if success {
-                Termination::Success
-            } else {
-                Termination::Lost
-            },
-            collision: false,
-            contact_steps: 0,
-            invalid_controls: 0,
-            measures: Measures::default(),
+        let mk = |town: &str, tracked: u32, success: bool| {
+            EpisodeResult::finished(
+                town,
+                TargetType::Vehicle,
+                DistanceCategory::Close,
+                tracked,
+                success,
+            )
         };
         let rs = vec![
             mk("A", 500, true),

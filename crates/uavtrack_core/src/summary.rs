@@ -46,28 +46,10 @@ pub fn summarize(results: &[EpisodeResult]) -> Summary {
 mod tests {
     use super::*;
     use crate::actors::TargetType;
-    use crate::scoring::{DistanceCategory, Termination};
+    use crate::scoring::DistanceCategory;
 
     fn result(town: &str, target: TargetType, tracked: u32, success: bool) -> EpisodeResult {
-        EpisodeResult {
-            town: town.into(),
-            seed: 0,
-            target_type: target,
-            distance: DistanceCategory::Far,
-            instruction: String::new(),
-            steps: 500,
-            tracked_steps: tracked,
-            success,
-            termination: if success {
-                Termination::Success
-            } else {
-                Termination::Lost
-            },
-            collision: false,
-            contact_steps: 0,
-            invalid_controls: 0,
-            measures: Default::default(),
-        }
+        EpisodeResult::finished(town, target, DistanceCategory::Far, tracked, success)
     }
 
     #[test]

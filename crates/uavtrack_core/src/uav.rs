@@ -173,15 +173,21 @@ impl Uav {
         if hit.is_some() {
             self.collision = hit;
         }
-        let v_world = (self.pose.position() - before.position()) / dt;
-        let (s, c) = self.pose.yaw.sin_cos();
-        self.state = [
-            c * v_world.x + s * v_world.y,
-            -s * v_world.x + c * v_world.y,
-            v_world.z,
-            wrap_angle(self.pose.yaw - before.yaw) / dt,
-        ];
+        self.state = body_velocity(&before, &self.pose, dt);
     }
+}
+
+/// `[vx, vy, vz, yaw_rate]` of the motion from `from` to `to` over `seconds`, in the body
+/// frame of `to`: over one tick, or the mean over a control step.
+pub fn body_velocity(from: &Pose4, to: &Pose4, seconds: f32) -> [f32; 4] {
+    let v = (to.position() - from.position()) / seconds;
+    let (s, c) = to.yaw.sin_cos();
+    [
+        c * v.x + s * v.y,
+        -s * v.x + c * v.y,
+        v.z,
+        wrap_angle(to.yaw - from.yaw) / seconds,
+    ]
 }
 
 /// Sweeps the UAV's ball from `pos` by `motion` against every actor's box (a sphere pre-test

@@ -9,7 +9,6 @@ use crate::error::{invalid, CoreError, Result};
 use crate::expert::{Expert, ExpertMode};
 use crate::feed::CameraFeed;
 use crate::geometry::{relative_pose, CameraModel, Pose4};
-use crate::geometry::{wrap_angle, Vec3};
 use crate::measures::{count_lookalikes, MeasureAccumulator};
 pub use crate::protocol::CHUNK_LEN;
 use crate::protocol::{CollisionRule, Protocol, StateRule, CONTROL_HZ, TICKS_PER_STEP};
@@ -21,7 +20,7 @@ use crate::scoring::{
     DistanceCategory, EpisodeResult, EpisodeScorer, ScoringRules, StepScore, Termination,
 };
 use crate::town::Town;
-use crate::uav::{CollisionKind, Uav, UavLimits};
+use crate::uav::{body_velocity, CollisionKind, Uav, UavLimits};
 use crate::visibility::{target_visibility, Visibility};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -113,19 +112,6 @@ impl StepOutput {
     }
 }
 
-/// `[vx, vy, vz, yaw_rate]` of the motion from `from` to `to` over `seconds`, in the body
-/// frame of `to` (the mean velocity over a control step).
-pub fn mean_body_velocity(from: &Pose4, to: &Pose4, seconds: f32) -> [f32; 4] {
-    let v: Vec3 = (to.position() - from.position()) / seconds;
-    let (s, c) = to.yaw.sin_cos();
-    [
-        c * v.x + s * v.y,
-        -s * v.x + c * v.y,
-        v.z,
-        wrap_angle(to.yaw - from.yaw) / seconds,
-    ]
-}
-
 /// Whether a chunk is a valid control: finite and physically bounded.
 pub fn chunk_is_valid(chunk: &[[f32; 4]]) -> bool {
     chunk
@@ -156,12 +142,7 @@ impl World {
         let town = Town::get(&spec.town)?;
         let actors = episode_actors(&town, spec.seed, spec.target, &spec.protocol);
         let target = &actors.list[spec.target];
-        let start = spec.offset.anchor(
-            &spec.protocol.start,
-            target.pose.position(),
-            target.pose.yaw,
-            target.half,
-        );
+        let start = spec.offset.anchor(&spec.protocol.start, target);
         Self::assemble(spec, config, town, actors, start)
     }
 
@@ -465,7 +446,7 @@ impl World {
             }
         }
         if self.spec.protocol.state == StateRule::ControlStep {
-            self.uav.state = mean_body_velocity(
+            self.uav.state = body_velocity(
                 &origin,
                 &self.uav.pose,
                 self.config.ticks_per_step as f32 * dt,

@@ -4,7 +4,6 @@ use crate::actors::Motion;
 use crate::actors::{sample_pedestrian_attributes, sample_vehicle_attributes, ActorKind};
 use crate::geometry::Vec3;
 use crate::rng::Rng;
-use crate::scoring::Termination;
 
 fn step(tracked: bool, distance: f32) -> StepScore {
     StepScore {
@@ -205,24 +204,16 @@ fn lookalikes_count_the_same_phrase_and_what_the_start_pose_sees() {
 }
 
 fn result(target_type: TargetType, success: bool, measures: Measures) -> EpisodeResult {
+    let tracked = if success { 500 } else { 0 };
     EpisodeResult {
-        town: "Town02".into(),
-        seed: 0,
-        target_type,
-        distance: DistanceCategory::Far,
-        instruction: String::new(),
-        steps: 500,
-        tracked_steps: if success { 500 } else { 0 },
-        success,
-        termination: if success {
-            Termination::Success
-        } else {
-            Termination::Lost
-        },
-        collision: false,
-        contact_steps: 0,
-        invalid_controls: 0,
         measures,
+        ..EpisodeResult::finished(
+            "Town02",
+            target_type,
+            DistanceCategory::Far,
+            tracked,
+            success,
+        )
     }
 }
 
