@@ -32,6 +32,7 @@ __all__ = [
     "validate_protocol",
     "protocol_constants",
     "build_suite",
+    "standard_cells",
 ]
 
 __version__: str
@@ -129,6 +130,7 @@ def sample_spec(
 def protocol_preset(name: str) -> str: ...
 def validate_protocol(protocol_json: str) -> tuple[str, str]: ...
 def protocol_constants() -> dict[str, Any]: ...
+def standard_cells() -> str: ...
 def build_suite(
     suite: str,
     towns: list[str],

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import DamagedRunWarning, InvalidParameterError, PolicyRuntimeError, UavTrackError
-from .protocol import CHOICES, PRESETS, describe, resolve_protocol
+from .protocol import CHOICES, PRESETS, START_READINGS, describe, resolve_protocol
 from .scoring import BUILTIN_POLICIES, run_builtin, summarize
 from .specs import DISTANCES, TARGET_TYPES, resolve_towns
 from .suites import SUITES
@@ -68,7 +68,7 @@ def _protocol_args(p: argparse.ArgumentParser) -> None:
         type=_d_min,
         help="lower distance bound: metres for every category, 'nested' or 'banded'",
     )
-    g.add_argument("--start", choices=("metres", "legacy"), help="start-table reading")
+    g.add_argument("--start", choices=tuple(START_READINGS), help="start-table reading")
     g.add_argument("--distractors", choices=CHOICES["distractors"])
     g.add_argument("--collisions", choices=CHOICES["collisions"])
     g.add_argument("--state", choices=CHOICES["state"], help="S_t per control step or tick")

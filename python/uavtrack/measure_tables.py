@@ -19,16 +19,17 @@ from typing import Any
 from .protocol import CONSTANTS
 from .specs import DISTANCES, TARGET_TYPES
 from .tables import (
+    TARGET_LABELS,
     Table,
     _interval_notes,
     csv_estimate,
     estimate,
+    fmt_number,
     md_estimate,
     tex_escape,
     tex_estimate,
 )
 
-_NAME = {"vehicle": "Veh.", "pedestrian": "Ped."}
 # The look-alike slices of slices_sr_table: (summary key, row label).
 LOOKALIKE_SLICES: tuple[tuple[str, str], ...] = (
     ("by_lookalikes", "look-alikes in scene"),
@@ -44,10 +45,6 @@ MEASURE_COLUMNS: tuple[str, ...] = (
     "lookalikes_visible_at_start",
     "with_lookalikes",
 )
-
-
-def _fmt(value: float | None, digits: int, scale: float = 1.0) -> str:
-    return "-" if value is None else f"{scale * value:.{digits}f}"
 
 
 def _bands() -> str:
@@ -101,25 +98,26 @@ def slices_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
         if not measures:
             continue
         for t, d, m in _cells(measures):
-            cell = "All" if t == "all" else f"{_NAME[t]} {d}"
+            cell = "All" if t == "all" else f"{TARGET_LABELS[t]} {d}"
             px = (
                 "-"
                 if m["target_px_height"] is None
                 else f"{m['target_px_height']:.1f} x {m['target_px_width']:.1f}"
             )
-            look = f"{_fmt(m['lookalikes'], 2)} / {_fmt(m['lookalikes_visible_at_start'], 2)}"
+            in_scene, at_start = m["lookalikes"], m["lookalikes_visible_at_start"]
+            look = f"{fmt_number(in_scene, 2)} / {fmt_number(at_start, 2)}"
             rows.append(
                 [
                     model,
                     cell,
                     str(m["episodes"]),
                     str(m["tracked_episodes"]),
-                    _fmt(m["mean_tracked_distance"], 1),
-                    _fmt(m["in_band_share"], 1, 100.0),
+                    fmt_number(m["mean_tracked_distance"], 1),
+                    fmt_number(m["in_band_share"], 1, 100.0),
                     px,
-                    _fmt(m["target_mean_speed"], 2),
+                    fmt_number(m["target_mean_speed"], 2),
                     look,
-                    _fmt(m["with_lookalikes"], 1, 100.0),
+                    fmt_number(m["with_lookalikes"], 1, 100.0),
                 ]
             )
             values: list[Any] = ["" if m[k] is None else m[k] for k in MEASURE_COLUMNS]
@@ -191,11 +189,13 @@ def slices_sr_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
                 shown = f"speed {label} m/s" if kind == "speed" else label
                 n = agg["episodes"] if agg else 0
                 sr, atf = estimate(agg, "sr"), estimate(agg, "atf")
-                rows.append([model, _NAME[t], shown, str(n), md_estimate(sr), md_estimate(atf)])
+                rows.append(
+                    [model, TARGET_LABELS[t], shown, str(n), md_estimate(sr), md_estimate(atf)]
+                )
                 tex_rows.append(
                     [
                         tex_escape(model),
-                        _NAME[t],
+                        TARGET_LABELS[t],
                         tex_escape(shown),
                         str(n),
                         tex_estimate(sr),

@@ -40,7 +40,7 @@ MAX_YAW_STEP_DEG: float = CONSTANTS["MAX_YAW_STEP_DEG"]
 PAPER_LATENCY_S: float = CONSTANTS["PAPER_LATENCY_S"]
 PAPER_LATENCY_SAMPLES: int = CONSTANTS["PAPER_LATENCY_SAMPLES"]
 
-PRESETS: tuple[str, ...] = ("default", "strict")
+PRESETS: tuple[str, ...] = tuple(CONSTANTS["PRESETS"])
 # The readings a user may change on top of a preset, with the values each accepts.
 CHOICES: dict[str, tuple[str, ...]] = {
     "fov": ("centre", "box"),
@@ -48,7 +48,8 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "collisions": ("untracked", "fail"),
     "state": ("control-step", "tick"),
 }
-_START = {
+# The start-table readings by name (``--start``).
+START_READINGS = {
     "metres": {"scale": 1.0, "origin": "box"},
     "legacy": {"scale": CONSTANTS["LEGACY_START_SCALE"], "origin": "centre"},
 }
@@ -123,11 +124,11 @@ def resolve_protocol(protocol: str | Mapping[str, Any] | None = None, **override
             value = _floors(value)
         elif key == "start":
             if isinstance(value, str):
-                if value not in _START:
+                if value not in START_READINGS:
                     raise InvalidParameterError(
-                        f"invalid start {value!r}; expected one of {', '.join(_START)}"
+                        f"invalid start {value!r}; expected one of {', '.join(START_READINGS)}"
                     )
-                value = dict(_START[value])
+                value = dict(START_READINGS[value])
         out[key] = value
     text, _label = _core.validate_protocol(json.dumps(out))
     return json.loads(text)
@@ -146,7 +147,7 @@ def describe(protocol: Mapping[str, Any]) -> str:
     start = protocol["start"]
     start_text = (
         "start table in metres from the box"
-        if start == _START["metres"]
+        if start == START_READINGS["metres"]
         else f"start table x{start['scale']:g} from the {start['origin']}"
     )
     return (

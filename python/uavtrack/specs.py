@@ -96,12 +96,8 @@ def resolve_towns(towns: str | Iterable[str]) -> list[str]:
 
 
 def standard_cells() -> list[dict[str, Any]]:
-    """The six (target type, distance) cells of the paper's tables, vehicles first."""
-    return [
-        {"target_type": t, "distance": d, "phrase": None, "label": f"{t}/{d}"}
-        for t in TARGET_TYPES
-        for d in DISTANCES
-    ]
+    """The six (target type, distance) cells of the paper's tables, vehicles first (the core's)."""
+    return json.loads(_core.standard_cells())
 
 
 def grid_episodes(

@@ -25,7 +25,8 @@ from .protocol import PAPER_LATENCY_S, PAPER_LATENCY_SAMPLES
 from .specs import DISTANCES, TARGET_TYPES
 
 FORMATS: tuple[str, ...] = ("md", "csv", "tex")
-_LABEL = {"vehicle": "Veh.", "pedestrian": "Ped."}
+# The paper's short names of the target types in table cells.
+TARGET_LABELS = {"vehicle": "Veh.", "pedestrian": "Ped."}
 _TEX_ESCAPES = {"&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$"}
 INTERVAL_NOTE = (
     "[lo, hi]: 95% interval, Wilson score for SR and percentile bootstrap of the mean "
@@ -131,8 +132,9 @@ class Table:
         return paths
 
 
-def _num(value: float | None, digits: int = 2) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
+def fmt_number(value: float | None, digits: int = 2, scale: float = 1.0) -> str:
+    """`value` times `scale` with `digits` decimals; ``-`` for None."""
+    return "-" if value is None else f"{scale * value:.{digits}f}"
 
 
 class Estimate(NamedTuple):
@@ -159,8 +161,8 @@ def md_estimate(e: Estimate | None) -> str:
     if e is None:
         return "-"
     if e.lo is None or e.hi is None:
-        return _num(e.value)
-    return f"{_num(e.value)} [{math.floor(e.lo + _EPS):.0f}, {math.ceil(e.hi - _EPS):.0f}]"
+        return fmt_number(e.value)
+    return f"{fmt_number(e.value)} [{math.floor(e.lo + _EPS):.0f}, {math.ceil(e.hi - _EPS):.0f}]"
 
 
 def tex_estimate(e: Estimate | None) -> str:
@@ -168,7 +170,7 @@ def tex_estimate(e: Estimate | None) -> str:
     if e is None:
         return "-"
     if e.lo is None or e.hi is None:
-        return _num(e.value)
+        return fmt_number(e.value)
     up = math.ceil(10 * (e.hi - e.value) - _EPS) / 10
     down = math.ceil(10 * (e.value - e.lo) - _EPS) / 10
     return f"${e.value:.2f}^{{+{up:.1f}}}_{{-{down:.1f}}}$"
@@ -224,7 +226,7 @@ def cell_header(distances: Sequence[str] = DISTANCES) -> list[str]:
 
 
 def _targets_label(targets: Sequence[str]) -> str:
-    return " / ".join(_LABEL.get(t, t) for t in targets)
+    return " / ".join(TARGET_LABELS.get(t, t) for t in targets)
 
 
 def overall_table(
@@ -305,7 +307,9 @@ def town_table(
     distances: Sequence[str] = DISTANCES,
 ) -> Table:
     """The appendix's per-map table: a row per model, Vehicle and Pedestrian x distance."""
-    header = ["Model"] + [f"{_LABEL[t]} {h}" for t in targets for h in cell_header(distances)]
+    header = ["Model"] + [
+        f"{TARGET_LABELS[t]} {h}" for t in targets for h in cell_header(distances)
+    ]
     rows, tex_rows, csv_rows = [], [], []
     counts: dict[str, set[int]] = {}
     for model, summary in runs:
@@ -362,7 +366,7 @@ def latency_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
             keys = ("mean_s", "p50_s", "p95_s", "p99_s", "max_s")
             ms = [1e3 * s[k] if k in s else None for k in keys]
             count = str(s["count"]) if "count" in s else "-"
-            rows.append([model, timer, *(_num(v, 3) for v in ms), count, ratio])
+            rows.append([model, timer, *(fmt_number(v, 3) for v in ms), count, ratio])
             csv_rows.append([model, timer, *("" if v is None else v for v in ms), count, ratio])
         if "batch" in lat:
             notes.append(
@@ -413,7 +417,7 @@ def prompt_sensitivity_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Tabl
             row = [model, group.capitalize()]
             for t in TARGET_TYPES:
                 for metric in ("atf", "sr"):
-                    row.append(_num(sens[t][metric]["normalised"].get(group)))
+                    row.append(fmt_number(sens[t][metric]["normalised"].get(group)))
             rows.append(row)
         used = ", ".join(
             "/".join(str(len(sens[t][m]["towns"])) for m in ("atf", "sr")) for t in TARGET_TYPES

@@ -6,6 +6,12 @@ use uavtrack_core::error::CoreError;
 use uavtrack_core::protocol::Protocol;
 use uavtrack_core::suite::{Cell, SuiteGrid};
 
+/// The six (target type, distance) cells of the paper's tables as JSON, vehicles first.
+#[pyfunction]
+pub fn standard_cells() -> String {
+    serde_json::to_string(&Cell::standard()).unwrap_or_default()
+}
+
 /// The episodes of a suite as JSON (a list of {key, town, cell, index, spec}), in suite order.
 ///
 /// `cells_json` lists the suite's canonical cells ({target_type, distance, phrase, label});
