@@ -5,7 +5,7 @@
 //! camera against the static scene and against every other actor's box.
 
 use crate::actors::Actor;
-use crate::geometry::{CameraModel, Pose4, Vec3};
+use crate::geometry::{CameraModel, CameraPose, Pose4, Vec3};
 use crate::protocol::FovRule;
 use crate::scene::StaticScene;
 use rapier3d::math::{Pose, Rot3};
@@ -91,23 +91,28 @@ pub fn target_visibility(
         visible += 1;
     }
     let n = points.len() as f32;
-    let box_in_fov = t.sample_points(1.0).iter().skip(1).all(|p| {
-        camera
-            .project_camera(cam.world_to_camera(*p))
-            .is_some_and(|px| camera.in_image(px))
-    });
+    let (bbox, box_in_fov) = box_projection(camera, &cam, t);
     Visibility {
         in_fov: centre_in,
         box_in_fov,
         fov_fraction: in_image as f32 / n,
         visible_fraction: visible as f32 / n,
-        bbox: projected_bbox(camera, uav, t),
+        bbox,
     }
 }
 
 /// The 2-D box around the projections of the target's 8 corners (those in front of the camera).
 pub fn projected_bbox(camera: &CameraModel, uav: &Pose4, actor: &Actor) -> Option<[f32; 4]> {
-    let cam = camera.pose(uav);
+    box_projection(camera, &camera.pose(uav), actor).0
+}
+
+/// One pass over the 8 corners of `actor`'s box: the clipped 2-D box around those in front of
+/// the camera, and whether all 8 are in front and inside the image.
+fn box_projection(
+    camera: &CameraModel,
+    cam: &CameraPose,
+    actor: &Actor,
+) -> (Option<[f32; 4]>, bool) {
     let mut bb = [
         f32::INFINITY,
         f32::INFINITY,
@@ -115,19 +120,24 @@ pub fn projected_bbox(camera: &CameraModel, uav: &Pose4, actor: &Actor) -> Optio
         f32::NEG_INFINITY,
     ];
     let mut any = false;
+    let mut all_inside = true;
     for p in actor.sample_points(1.0).iter().skip(1) {
-        if let Some(px) = camera.project_camera(cam.world_to_camera(*p)) {
-            any = true;
-            bb = [
-                bb[0].min(px.0),
-                bb[1].min(px.1),
-                bb[2].max(px.0),
-                bb[3].max(px.1),
-            ];
+        match camera.project_camera(cam.world_to_camera(*p)) {
+            Some(px) => {
+                any = true;
+                all_inside &= camera.in_image(px);
+                bb = [
+                    bb[0].min(px.0),
+                    bb[1].min(px.1),
+                    bb[2].max(px.0),
+                    bb[3].max(px.1),
+                ];
+            }
+            None => all_inside = false,
         }
     }
     if !any {
-        return None;
+        return (None, false);
     }
     let (w, h) = (camera.width as f32, camera.height as f32);
     let clipped = [
@@ -136,5 +146,6 @@ pub fn projected_bbox(camera: &CameraModel, uav: &Pose4, actor: &Actor) -> Optio
         bb[2].clamp(0.0, w),
         bb[3].clamp(0.0, h),
     ];
-    (clipped[2] > clipped[0] && clipped[3] > clipped[1]).then_some(clipped)
+    let bbox = (clipped[2] > clipped[0] && clipped[3] > clipped[1]).then_some(clipped);
+    (bbox, all_inside)
 }
