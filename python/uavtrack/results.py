@@ -35,7 +35,6 @@ from .runs import (
     read_timings,
     repair_tail,
 )
-from .runs import read_jsonl as read_jsonl
 from .scoring import aggregate_groups, summarize
 from .specs import TARGET_TYPES
 from .tables import (

@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from .checks import check_names
+from .checks import check_int, check_names
 from .errors import InvalidParameterError
 from .prompts import zero_shot_prompts
 from .protocol import resolve_protocol
@@ -147,10 +147,7 @@ def build_suite(
     )
     if episodes_per_cell is None:
         episodes_per_cell = (QUICK_EPISODES_PER_CELL if quick else DEFAULT_EPISODES_PER_CELL)[suite]
-    if not isinstance(episodes_per_cell, int) or not 1 <= episodes_per_cell <= 10_000:
-        raise InvalidParameterError(
-            f"invalid episodes_per_cell {episodes_per_cell!r}; expected an integer in [1, 10000]"
-        )
+    episodes_per_cell = check_int("episodes_per_cell", episodes_per_cell, 1, 10_000)
     cells = suite_cells(suite)
     keep_cells = [
         i
