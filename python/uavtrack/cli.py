@@ -89,9 +89,8 @@ def _d_min(text: str) -> str | float:
 
 def _protocol(args: argparse.Namespace) -> dict[str, Any]:
     """The protocol that the command line asks for."""
-    fields = ("fov", "d_min", "start", "distractors", "collisions", "state", "horizon")
-    overrides = {f: getattr(args, f) for f in (*fields, "tolerance")}
-    return resolve_protocol(args.protocol, **overrides)
+    fields = ("fov", "d_min", "start", "distractors", "collisions", "state", "horizon", "tolerance")
+    return resolve_protocol(args.protocol, **{f: getattr(args, f) for f in fields})
 
 
 def cmd_run_expert(args: argparse.Namespace) -> int:
