@@ -6,7 +6,7 @@ import pytest
 from PIL import Image
 
 import uavtrack
-from uavtrack import cli, testing
+from uavtrack import OnnxPolicy, cli, testing
 from uavtrack.errors import (
     InvalidParameterError,
     PolicyContractError,
@@ -15,7 +15,6 @@ from uavtrack.errors import (
     RunExistsError,
 )
 from uavtrack.harness import noise_rng
-from uavtrack.policy import OnnxPolicy
 from uavtrack.results import prompt_sensitivity
 from uavtrack.suites import build_suite
 
@@ -96,11 +95,16 @@ def test_runs_are_reproducible_and_batch_mode_gives_the_same_scores(tmp_path, mo
 
 def test_the_velocity_policy_reads_state(models):
     p = OnnxPolicy(models["velocity"])
-    ids, mask = p.tokenize("Track the red bicycle at a long distance.")
-    images = np.zeros((2, 4, 224, 224, 3), np.uint8)
     state = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.5, 0.1]], np.float32)
-    actions, pose, ns = p.run(images, state, np.stack([ids] * 2), np.stack([mask] * 2), None)
-    assert actions.shape == (2, 25, 4) and pose is None and ns > 0
+    batch = uavtrack.PolicyBatch(
+        state=state,
+        instructions=("Track the red bicycle at a long distance.", "Track the man."),
+        keys=("a", "b"),
+        steps=np.zeros(2, np.int64),
+        images=np.zeros((2, 4, 224, 224, 3), np.uint8),
+    )
+    actions, pose = p.run(batch)
+    assert actions.shape == (2, 25, 4) and pose is None
     np.testing.assert_allclose(actions[0, 24], [1.0, 0.0, 0.0, 0.0], rtol=1e-6)
     np.testing.assert_allclose(actions[1, 0], state[1] * 0.04, rtol=1e-6)
 

@@ -1,8 +1,8 @@
 """uavtrack: a fast, reproducible closed-loop benchmark for language-guided embodied UAV tracking.
 
 The Rust core (``uavtrack._core``) simulates the city, the UAV and the scoring; this package
-drives it: episode specs, Gymnasium environments, the evaluation harness for ONNX policies,
-built-in policies, result tables and the CLI.
+drives it: episode specs, Gymnasium environments, the evaluation harness for any policy
+(ONNX, built-in or a Python object), result tables and the CLI.
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ from ._core import Town, camera_model, project_points, relative_pose
 from ._core import __version__ as __version__
 from .env import TrackingEnv, VecEnv, check_env
 from .harness import evaluate
-from .policy import BuiltinPolicy, OnnxPolicy, load_policy
+from .onnx_policy import OnnxPolicy
+from .policy import BuiltinPolicy, Policy, PolicyBatch, PolicyInputs, load_policy
 from .prompts import Prompt, all_prompts, seen_prompts, zero_shot_prompts
 from .results import EvaluationResults
 from .scoring import BUILTIN_POLICIES, run_builtin, summarize
@@ -40,6 +41,9 @@ __all__ = [
     "Episode",
     "EvaluationResults",
     "OnnxPolicy",
+    "Policy",
+    "PolicyBatch",
+    "PolicyInputs",
     "Prompt",
     "SEEN_TOWNS",
     "SUITES",

@@ -1,8 +1,8 @@
 """``uavtrack.evaluate``: run a policy over a suite in closed loop and score it.
 
-The tight loop per step: assemble the observation (4-frame history, state, the episode's
-tokens, seeded noise), run the policy, hand the chunk to the world. ``session.run`` and the
-whole step are timed with ``time.perf_counter_ns``. Latency mode (batch 1) is the default; with
+The tight loop per step: assemble the :class:`~uavtrack.PolicyBatch` with what the policy
+asks for (4-frame history, state, instructions, seeded noise, the privileged expert), call
+``policy.run``, hand the chunk to the world. The call and the whole step are timed with ``time.perf_counter_ns``. Latency mode (batch 1) is the default; with
 ``batch=N`` N worlds step together and the policy sees one batched call per step.
 
 Every finished episode is appended and flushed to ``episodes.jsonl`` at once, so a killed run
@@ -18,7 +18,7 @@ import os
 import platform
 import re
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +33,7 @@ from .errors import (
     RunExistsError,
 )
 from .plots import EpisodeVideo, cell_chart, latency_histogram
-from .policy import BuiltinPolicy, OnnxPolicy, Policy, load_policy, pad_tokens
+from .policy import Policy, PolicyBatch, load_policy, policy_info, run_policy
 from .protocol import CHUNK_LEN, TICKS_PER_STEP, protocol_label, resolve_protocol
 from .results import (
     EPISODES,
@@ -69,7 +69,7 @@ class _Warmup:
 
 
 class _Episode:
-    """One running episode's bookkeeping: timings, tokens, noise, auxiliary-head error."""
+    """One running episode's bookkeeping: timings, noise, auxiliary-head error."""
 
     def __init__(self, ep: Episode, policy: Policy, batch: int) -> None:
         self.ep = ep
@@ -80,14 +80,7 @@ class _Episode:
         self.warmup = 0
         self.batch = batch
         self.pose_error: list[float] = []
-        self.tokens = policy.tokenize(ep.instruction) if isinstance(policy, OnnxPolicy) else None
-        self.noise = noise_rng(int(ep.spec["seed"])) if policy.has_noise else None
-
-    def instruction(self) -> tuple[np.ndarray, np.ndarray]:
-        """The instruction's token ids and mask; only an ONNX policy's episodes have them."""
-        if self.tokens is None:
-            raise TypeError("a built-in policy's episode has no instruction tokens")
-        return self.tokens
+        self.noise = noise_rng(int(ep.spec["seed"])) if policy.inputs.noise else None
 
     def record(self, inference: int, step: int, world: int, warm: bool) -> None:
         self.inference.append(inference)
@@ -96,10 +89,10 @@ class _Episode:
         if warm and len(self.step) == self.warmup + 1:
             self.warmup += 1
 
-    def draw_noise(self) -> np.ndarray | None:
-        return (
-            None if self.noise is None else self.noise.standard_normal((CHUNK_LEN, 4), np.float32)
-        )
+    def draw_noise(self) -> np.ndarray:
+        if self.noise is None:
+            raise TypeError("only a policy that asks for noise has a noise stream")
+        return self.noise.standard_normal((CHUNK_LEN, 4), np.float32)
 
     def finish(self, result: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
         ep = self.ep
@@ -156,95 +149,121 @@ def _film(video: EpisodeVideo | None, world: Any, out: dict[str, Any]) -> None:
         video.add(images[-1] if images is not None else world.render(), int(out["step"]), out)
 
 
+def _batch(
+    policy: Policy,
+    runs: Sequence[_Episode],
+    state: np.ndarray,
+    steps: np.ndarray,
+    images: Callable[[], np.ndarray | None],
+    expert: Callable[[str], np.ndarray],
+) -> PolicyBatch:
+    """The policy's inputs for `runs`, with only the optional parts it asks for."""
+    wants = policy.inputs
+    return PolicyBatch(
+        state=state,
+        instructions=tuple(r.ep.instruction for r in runs),
+        keys=tuple(r.ep.key for r in runs),
+        steps=steps,
+        images=images() if wants.images else None,
+        noise=np.stack([r.draw_noise() for r in runs]) if wants.noise else None,
+        expert=expert if wants.privileged else None,
+    )
+
+
+def _record_pose_error(runs: Sequence[_Episode], pose: np.ndarray | None, truth: Any) -> None:
+    """The auxiliary head's mean absolute error against the true P_t, per row."""
+    if pose is not None:
+        err = np.abs(pose - truth).mean(axis=1)
+        for r, e in zip(runs, err, strict=True):
+            r.pose_error.append(float(e))
+
+
 def _run_loop(
     policy: Policy, ep: Episode, warm: _Warmup, video: EpisodeVideo | None
 ) -> tuple[dict, dict]:
     clock = time.perf_counter_ns
-    world = _core.World(ep.spec_json(), TICKS_PER_STEP, policy.needs_images)
+    world = _core.World(ep.spec_json(), TICKS_PER_STEP, policy.inputs.images)
     run = _Episode(ep, policy, 1)
-    _film(video, world, world.observation())
-    if isinstance(policy, BuiltinPolicy):
-        while not world.done:
-            t0 = clock()
-            actions = policy.act(world)
-            t1 = clock()
-            out = world.step(actions)
-            t2 = clock()
-            run.record(t1 - t0, t2 - t0, t2 - t1, warm.take())
-            _film(video, world, out)
-    else:
-        ids, mask = (a[None] for a in run.instruction())
-        obs = world.observation()
-        while not world.done:
-            t0 = clock()
-            frames = world.images()
-            assert frames is not None, "an ONNX policy's world renders (needs_images)"
-            images = frames[None]
-            noise = run.draw_noise()
-            actions, pose, inference = policy.run(
-                images, obs["state"][None], ids, mask, None if noise is None else noise[None]
-            )
-            if pose is not None:
-                run.pose_error.append(float(np.abs(pose[0] - obs["target_pose"]).mean()))
-            t1 = clock()
-            obs = world.step(actions[0])
-            t2 = clock()
-            run.record(inference, t2 - t0, t2 - t1, warm.take())
-            _film(video, world, obs)
+    obs = world.observation()
+    _film(video, world, obs)
+
+    def frames() -> np.ndarray | None:
+        images = world.images()
+        return None if images is None else images[None]
+
+    def expert(mode: str) -> np.ndarray:
+        return world.expert_action(mode)[None]
+
+    while not world.done:
+        t0 = clock()
+        step = np.array([obs["step"]], dtype=np.int64)
+        inputs = _batch(policy, [run], obs["state"][None], step, frames, expert)
+        actions, pose = run_policy(policy, inputs)
+        t1 = clock()
+        _record_pose_error([run], pose, obs["target_pose"][None])
+        obs = world.step(actions[0])
+        t2 = clock()
+        run.record(t1 - t0, t2 - t0, t2 - t1, warm.take())
+        _film(video, world, obs)
     return run.finish(json.loads(world.result_json()))
+
+
+def _step_rows(
+    policy: Policy,
+    vec: Any,
+    rows: list[int],
+    runs: Sequence[_Episode],
+    obs: dict[str, Any],
+    actions: np.ndarray,
+    warm: _Warmup,
+) -> dict[str, Any]:
+    """One batched policy call for the running `rows` of `vec`, then one step of all worlds."""
+    clock = time.perf_counter_ns
+    idx = np.asarray(rows)
+    t0 = clock()
+    inputs = _batch(
+        policy,
+        runs,
+        obs["state"][idx],
+        obs["step"][idx].astype(np.int64),
+        lambda: vec.images(rows),
+        lambda mode: vec.expert_actions(mode)[idx],
+    )
+    try:
+        out, pose = run_policy(policy, inputs)
+    except PolicyRuntimeError as e:
+        keys = ", ".join(r.ep.key for r in runs)
+        raise PolicyRuntimeError(f"{e} (episodes {keys})") from e
+    t1 = clock()
+    actions[idx] = out
+    _record_pose_error(runs, pose, obs["target_pose"][idx])
+    stepped: dict[str, Any] = vec.step(actions)
+    t2 = clock()
+    is_warm = warm.take()
+    for r in runs:
+        r.record(t1 - t0, t2 - t0, t2 - t1, is_warm)
+    return stepped
 
 
 def _run_batched(
     policy: Policy, episodes: Sequence[Episode], batch: int, warm: _Warmup, threads: int
 ) -> Iterator[tuple[dict, dict]]:
     """Throughput mode: `batch` worlds step together, one batched policy call per step."""
-    clock = time.perf_counter_ns
     queue = iter(episodes)
     first = [ep for _, ep in zip(range(batch), queue, strict=False)]
     n = len(first)
     vec = _core.VecWorld(
-        [e.spec_json() for e in first], threads, TICKS_PER_STEP, policy.needs_images
+        [e.spec_json() for e in first], threads, TICKS_PER_STEP, policy.inputs.images
     )
     slots: list[_Episode | None] = [_Episode(e, policy, n) for e in first]
     obs = vec.observation()
     actions = np.zeros((n, CHUNK_LEN, 4), dtype=np.float32)
     while any(s is not None for s in slots):
         done = obs["done"]
-        live = {i: s for i, s in enumerate(slots) if s is not None and not done[i]}
-        running = list(live)
-        t0 = clock()
-        if running and isinstance(policy, BuiltinPolicy):
-            actions = policy.act_vec(vec)
-            inference = clock() - t0
-        elif running and isinstance(policy, OnnxPolicy):
-            idx = np.asarray(running)
-            images = vec.images(running)
-            assert images is not None, "an ONNX policy's worlds render (needs_images)"
-            tokens = [live[i].instruction() for i in running]
-            ids, mask = pad_tokens(
-                [t[0] for t in tokens], [t[1] for t in tokens], policy.pad_id, policy.token_length
-            )
-            noise = None
-            if policy.has_noise:  # then every episode has its noise stream: no draw is None
-                draws = [live[i].draw_noise() for i in running]
-                noise = np.stack([d for d in draws if d is not None])
-            try:
-                out, pose, inference = policy.run(images, obs["state"][idx], ids, mask, noise)
-            except PolicyRuntimeError as e:
-                keys = ", ".join(live[i].ep.key for i in running)
-                raise PolicyRuntimeError(f"{e} (episodes {keys})") from e
-            actions[idx] = out
-            if pose is not None:
-                err = np.abs(pose - obs["target_pose"][idx]).mean(axis=1)
-                for j, i in enumerate(running):
-                    live[i].pose_error.append(float(err[j]))
+        running = [i for i, s in enumerate(slots) if s is not None and not done[i]]
         if running:
-            t1 = clock()
-            obs = vec.step(actions)
-            t2 = clock()
-            is_warm = warm.take()
-            for i in running:
-                live[i].record(inference, t2 - t0, t2 - t1, is_warm)
+            runs = [s for i in running if (s := slots[i]) is not None]
+            obs = _step_rows(policy, vec, running, runs, obs, actions, warm)
         done = obs["done"]
         reset = False
         for i, s in enumerate(slots):
@@ -263,19 +282,6 @@ def _run_batched(
 def _video_path(run_dir: Path, ep: Episode) -> Path:
     """Where the GIF of an episode goes."""
     return run_dir / "videos" / (ep.key.replace("/", "_") + ".gif")
-
-
-def _policy_info(policy: Policy) -> dict[str, Any]:
-    info: dict[str, Any] = {"name": policy.name, "source": policy.source}
-    if isinstance(policy, OnnxPolicy):
-        info |= {
-            "sha256": policy.sha256,
-            "providers": policy.providers,
-            "noise": policy.has_noise,
-            "target_pose": policy.has_target_pose,
-            "token_length": policy.token_length,
-        }
-    return info
 
 
 def _open_run(run_dir: Path, run: dict[str, Any], resume: bool) -> list[dict[str, Any]]:
@@ -414,7 +420,7 @@ def evaluate(
     default = re.sub(r"[^A-Za-z0-9._-]+", "_", loaded.name) + f"-{suite}" + ("-quick" * quick)
     run_dir = run_folder(out, default if run is None else run)
     config = {
-        "policy": _policy_info(loaded),
+        "policy": policy_info(loaded),
         "suite": suite,
         "seed": seed,
         "protocol": resolved,

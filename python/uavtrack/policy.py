@@ -1,31 +1,96 @@
-"""Policies the harness can evaluate: ONNX models (contract v1) and the built-in baselines.
+"""What the harness evaluates: the :class:`Policy` protocol, its batch, and the built-ins.
 
-:class:`OnnxPolicy` loads any ``.onnx`` file in onnxruntime and validates it against the
-contract at load, reporting every mismatch at once. :class:`BuiltinPolicy` wraps the world's
-privileged expert (the upper bound) and hovering (the lower bound); they need no model file.
+A policy is any object with a ``name``, the :class:`PolicyInputs` it wants and
+``run(batch) -> (actions, target_pose)``: an exported ONNX model
+(:class:`uavtrack.OnnxPolicy`), a built-in baseline (:class:`BuiltinPolicy`), or a Python
+object such as a torch model in a small wrapper, evaluated without exporting it first.
 """
 
 from __future__ import annotations
 
-import hashlib
-import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .contract import META_NAME, META_TOKENIZER, check_session, load_tokenizer
-from .errors import InvalidParameterError, PolicyContractError, PolicyLoadError, PolicyRuntimeError
-from .protocol import ACTION_DIM, CHUNK_LEN, TARGET_POSE_DIM
+from .errors import InvalidParameterError, PolicyRuntimeError
+from .protocol import ACTION_DIM, CHUNK_LEN
 from .scoring import BUILTIN_POLICIES
 
 CHUNK_SHAPE = (CHUNK_LEN, ACTION_DIM)
-# Execution providers per device name, best first; the CPU provider is always the fallback.
-DEVICES: dict[str, tuple[str, ...]] = {
-    "cpu": ("CPUExecutionProvider",),
-    "cuda": ("CUDAExecutionProvider", "CPUExecutionProvider"),
-    "tensorrt": ("TensorrtExecutionProvider", "CUDAExecutionProvider", "CPUExecutionProvider"),
-}
+
+
+@dataclass(frozen=True)
+class PolicyInputs:
+    """Which optional inputs a policy wants in its :class:`PolicyBatch`.
+
+    State, instructions, episode keys and step indices always come; these cost something.
+
+    Attributes:
+        images: The 4-frame camera history (the worlds render only when some policy asks).
+        noise: Seeded standard-normal noise ``[B, 25, 4]`` (a flow-matching policy's input),
+            drawn from each episode's own stream so that results do not depend on the batch.
+        privileged: Access to the world's expert (``batch.expert``); for baselines only.
+    """
+
+    images: bool = True
+    noise: bool = False
+    privileged: bool = False
+
+
+@dataclass(frozen=True)
+class PolicyBatch:
+    """One policy call's inputs: row ``i`` is one running episode.
+
+    Attributes:
+        state: S_t, float32 ``[B, 4]``.
+        instructions: The instruction of each row, as text.
+        keys: Each row's episode key (``suite/town/cell/index``); a stateful policy can tell
+            episodes apart by it.
+        steps: Each row's control step, int64 ``[B]``; 0 is the first step of an episode.
+        images: Frames t-3 .. t, uint8 ``[B, 4, 224, 224, 3]``, black before t = 3; None unless
+            ``inputs.images``.
+        noise: float32 ``[B, 25, 4]``; None unless ``inputs.noise``.
+        expert: ``expert(mode)`` gives the privileged expert's chunks ``[B, 25, 4]`` for
+            ``"expert"`` or ``"perturbed"``; None unless ``inputs.privileged``.
+    """
+
+    state: np.ndarray
+    instructions: tuple[str, ...]
+    keys: tuple[str, ...]
+    steps: np.ndarray
+    images: np.ndarray | None = None
+    noise: np.ndarray | None = None
+    expert: Callable[[str], np.ndarray] | None = None
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What :func:`uavtrack.evaluate` runs.
+
+    Optional attributes, read when present: ``source`` (a string naming where the policy
+    comes from; a resumed run must have the same) and ``metadata`` (a dict recorded in
+    ``run.json``; a ``sha256`` there must also match on resume).
+
+    Attributes:
+        name: Shown in the tables and the default run name.
+        inputs: The optional inputs it wants.
+    """
+
+    name: str
+    inputs: PolicyInputs
+
+    def run(self, batch: PolicyBatch) -> tuple[Any, Any]:
+        """Actions for every row: float ``[B, 25, 4]``, and ``[B, 4]`` target poses or None.
+
+        Anything ``numpy.asarray`` reads is accepted (CPU torch tensors without grad too).
+        """
+        ...
 
 
 class BuiltinPolicy:
@@ -35,10 +100,7 @@ class BuiltinPolicy:
         name: One of :data:`uavtrack.BUILTIN_POLICIES`.
     """
 
-    privileged = True
-    needs_images = False
-    has_noise = False
-    has_target_pose = False
+    inputs = PolicyInputs(images=False, privileged=True)
 
     def __init__(self, name: str) -> None:
         if name not in BUILTIN_POLICIES:
@@ -47,193 +109,88 @@ class BuiltinPolicy:
             )
         self.name = name
         self.source = f"builtin:{name}"
-        self._zeros = np.zeros(CHUNK_SHAPE, dtype=np.float32)
 
-    def act(self, world: Any) -> np.ndarray:
-        """The chunk for one world (a ``uavtrack._core.World``)."""
-        return self._zeros if self.name == "hover" else world.expert_action(self.name)
-
-    def act_vec(self, vec: Any) -> np.ndarray:
-        """The chunks for every world of a ``uavtrack._core.VecWorld``, ``(N, 25, 4)``."""
+    def run(self, batch: PolicyBatch) -> tuple[np.ndarray, None]:
+        """The expert's chunks, or zeros for hover."""
         if self.name == "hover":
-            return np.zeros((len(vec), *CHUNK_SHAPE), dtype=np.float32)
-        return vec.expert_actions(self.name)
+            return np.zeros((len(batch), *CHUNK_SHAPE), dtype=np.float32), None
+        if batch.expert is None:
+            raise InvalidParameterError(
+                f"built-in {self.name!r} reads the world's expert; this batch has no expert "
+                "(the harness gives one to policies whose inputs are privileged)"
+            )
+        return batch.expert(self.name), None
 
 
-def _providers(device: str | list[str]) -> list[str]:
-    import onnxruntime as ort
-
-    wanted = list(DEVICES[device]) if isinstance(device, str) and device in DEVICES else device
-    if isinstance(wanted, str):
-        raise InvalidParameterError(
-            f"unknown device {device!r}; expected one of {', '.join(DEVICES)} "
-            "or a list of onnxruntime execution providers"
-        )
-    available = ort.get_available_providers()
-    missing = [p for p in wanted if p not in available]
-    if missing:
-        hint = (
-            " (install onnxruntime-gpu)"
-            if any("CUDA" in p or "Tensorrt" in p for p in missing)
-            else ""
-        )
-        raise PolicyLoadError(
-            f"execution provider {', '.join(missing)} is not available{hint}; "
-            f"this onnxruntime has {', '.join(available)}"
-        )
-    return list(wanted)
+def policy_info(policy: Policy) -> dict[str, Any]:
+    """What ``run.json`` records of a policy: name, source and its metadata."""
+    cls = type(policy)
+    source = getattr(policy, "source", None) or f"python:{cls.__module__}.{cls.__qualname__}"
+    info: dict[str, Any] = {"name": str(policy.name), "source": str(source)}
+    metadata = getattr(policy, "metadata", None)
+    if isinstance(metadata, dict):
+        info |= metadata
+    return info
 
 
-class OnnxPolicy:
-    """An ONNX policy under contract v1, run in onnxruntime.
+def run_policy(policy: Policy, batch: PolicyBatch) -> tuple[np.ndarray, np.ndarray | None]:
+    """Calls ``policy.run`` and checks what it returned.
 
-    Args:
-        path: The ``.onnx`` file.
-        device: ``"cpu"`` (default), ``"cuda"``, ``"tensorrt"``, or an explicit list of
-            onnxruntime execution providers.
-        threads: Intra-op threads of onnxruntime; 0 lets onnxruntime choose.
+    Returns:
+        ``actions`` float32 ``[B, 25, 4]`` and ``target_pose`` float32 ``[B, 4]`` or None.
 
     Raises:
-        PolicyLoadError: the file is missing, is not ONNX, or the device is not available.
-        PolicyContractError: inputs, outputs, dtypes, shapes or metadata depart from the
-            contract; the message lists every mismatch.
+        PolicyRuntimeError: the output is not a pair of arrays of those shapes.
     """
-
-    privileged = False
-    needs_images = True
-
-    def __init__(self, path: str | Path, device: str | list[str] = "cpu", threads: int = 0):
-        import onnxruntime as ort
-
-        p = Path(path)
-        if not p.is_file():
-            raise PolicyLoadError(
-                f"policy {str(path)!r} is not a file; expected an .onnx model or one of "
-                f"{', '.join(BUILTIN_POLICIES)}"
-            )
-        options = ort.SessionOptions()
-        options.log_severity_level = 4  # errors reach the caller as exceptions, not logs
-        if threads:
-            options.intra_op_num_threads = int(threads)
-        try:
-            self.session = ort.InferenceSession(
-                str(p), sess_options=options, providers=_providers(device)
-            )
-        except PolicyLoadError:
-            raise
-        except Exception as e:  # onnxruntime raises its own exception types per failure
-            reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise PolicyLoadError(f"{p} is not a loadable ONNX model: {reason}") from e
-        problems = check_session(self.session)
-        if problems:
-            raise PolicyContractError(str(p), problems)
-        meta = self.session.get_modelmeta().custom_metadata_map
-        self.name = meta.get(META_NAME) or p.stem
-        self.source = str(p)
-        self.sha256 = _sha256(p)
-        self.tokenizer = load_tokenizer(meta[META_TOKENIZER])
-        inputs = {a.name: a for a in self.session.get_inputs()}
-        outputs = {a.name for a in self.session.get_outputs()}
-        length = inputs["instruction_ids"].shape[1]
-        self.token_length: int | None = length if isinstance(length, int) and length > 0 else None
-        padding = self.tokenizer.padding
-        self.pad_id = int(padding["pad_id"]) if padding else 0
-        self.has_noise = "noise" in inputs
-        self.has_target_pose = "target_pose" in outputs
-        self._outputs = ["actions"] + (["target_pose"] if self.has_target_pose else [])
-        self.providers = self.session.get_providers()
-
-    def tokenize(self, text: str) -> tuple[np.ndarray, np.ndarray]:
-        """Token ids and mask of one instruction, int64 ``[L]`` (padded / cut to a fixed L)."""
-        enc = self.tokenizer.encode(text)
-        ids = np.asarray(enc.ids, dtype=np.int64)
-        mask = np.asarray(enc.attention_mask, dtype=np.int64)
-        if self.token_length is not None:
-            ids, mask = pad_tokens([ids], [mask], self.pad_id, self.token_length)
-            return ids[0], mask[0]
-        return ids, mask
-
-    def run(
-        self,
-        images: np.ndarray,
-        state: np.ndarray,
-        ids: np.ndarray,
-        mask: np.ndarray,
-        noise: np.ndarray | None,
-    ) -> tuple[np.ndarray, np.ndarray | None, int]:
-        """One batched inference call.
-
-        Returns:
-            ``actions`` float32 ``[B, 25, 4]``, ``target_pose`` ``[B, 4]`` or None, and the
-            duration of ``session.run`` in nanoseconds.
-
-        Raises:
-            PolicyRuntimeError: the model raised, or returned outputs of the wrong shape.
-        """
-        feed: dict[str, np.ndarray | None] = {
-            "images": images,
-            "state": state,
-            "instruction_ids": ids,
-            "instruction_mask": mask,
-        }
-        if self.has_noise:
-            feed["noise"] = noise
-        start = time.perf_counter_ns()
-        try:
-            out = self.session.run(self._outputs, feed)
-        except Exception as e:  # onnxruntime's own error types
-            raise PolicyRuntimeError(
-                f"policy {self.name!r} raised in session.run: {str(e).strip()}"
-            ) from e
-        elapsed = time.perf_counter_ns() - start
-        actions = out[0]
-        batch = images.shape[0]
-        if actions.shape != (batch, *CHUNK_SHAPE) or actions.dtype != np.float32:
-            raise PolicyRuntimeError(
-                f"policy {self.name!r} returned actions {actions.dtype} {list(actions.shape)}; "
-                f"expected float32 {[batch, *CHUNK_SHAPE]}"
-            )
-        pose = out[1] if self.has_target_pose else None
-        if pose is not None and pose.shape != (batch, TARGET_POSE_DIM):
-            raise PolicyRuntimeError(
-                f"policy {self.name!r} returned target_pose {list(pose.shape)}; "
-                f"expected {[batch, TARGET_POSE_DIM]}"
-            )
-        return actions, pose, elapsed
+    out = policy.run(batch)
+    b = len(batch)
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise PolicyRuntimeError(
+            f"policy {policy.name!r} returned {type(out).__name__}; expected a tuple "
+            "(actions, target_pose or None)"
+        )
+    actions = _as_float32(policy, "actions", out[0], (b, *CHUNK_SHAPE))
+    pose = None if out[1] is None else _as_float32(policy, "target_pose", out[1], (b, 4))
+    return actions, pose
 
 
-def _sha256(path: Path) -> str:
-    """The file's SHA-256, so that a resumed run can tell that the model is the same."""
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def pad_tokens(
-    ids: list[np.ndarray], masks: list[np.ndarray], pad_id: int, length: int | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Stacks token rows into ``[B, L]``: padded (mask 0) or cut to `length`, else the longest."""
-    n = length if length is not None else max((len(i) for i in ids), default=0)
-    out_ids = np.full((len(ids), n), pad_id, dtype=np.int64)
-    out_mask = np.zeros((len(ids), n), dtype=np.int64)
-    for row, (i, m) in enumerate(zip(ids, masks, strict=True)):
-        k = min(n, len(i))
-        out_ids[row, :k] = i[:k]
-        out_mask[row, :k] = m[:k]
-    return out_ids, out_mask
-
-
-Policy = BuiltinPolicy | OnnxPolicy
+def _as_float32(policy: Policy, what: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        arr = np.asarray(value)
+    except Exception as e:  # a CUDA tensor, a tensor that requires grad, a ragged list
+        raise PolicyRuntimeError(
+            f"policy {policy.name!r} returned {what} that numpy cannot read ({e}); return "
+            "numpy arrays (for torch: tensor.detach().cpu().numpy())"
+        ) from e
+    if arr.dtype.kind not in "fiu" or arr.shape != shape:
+        raise PolicyRuntimeError(
+            f"policy {policy.name!r} returned {what} {arr.dtype} {list(arr.shape)}; "
+            f"expected float32 {list(shape)}"
+        )
+    return np.ascontiguousarray(arr, dtype=np.float32)
 
 
 def load_policy(
     policy: str | Path | Policy, device: str | list[str] = "cpu", threads: int = 0
 ) -> Policy:
-    """A policy from a built-in name, an ``.onnx`` path, or an already loaded policy."""
-    if isinstance(policy, BuiltinPolicy | OnnxPolicy):
-        return policy
+    """A policy from a built-in name, an ``.onnx`` path, or an object that is a :class:`Policy`.
+
+    Raises:
+        InvalidParameterError: `policy` is neither a name, a path nor a :class:`Policy`.
+    """
+    from .onnx_policy import OnnxPolicy
+
     if isinstance(policy, str) and policy in BUILTIN_POLICIES:
         return BuiltinPolicy(policy)
-    return OnnxPolicy(policy, device=device, threads=threads)
+    if isinstance(policy, str | Path):
+        return OnnxPolicy(policy, device=device, threads=threads)
+    candidate: object = policy  # typed as a Policy, but a user may pass anything
+    if isinstance(candidate, Policy) and isinstance(candidate.inputs, PolicyInputs):
+        return candidate
+    missing = [m for m in ("name", "inputs", "run") if not hasattr(candidate, m)]
+    why = f"it lacks {', '.join(missing)}" if missing else "its inputs is not a PolicyInputs"
+    raise InvalidParameterError(
+        f"invalid policy {type(candidate).__name__}: {why}; expected a built-in name "
+        f"({', '.join(BUILTIN_POLICIES)}), an .onnx path, or an object with name, inputs "
+        "(uavtrack.PolicyInputs) and run(batch) (the uavtrack.Policy protocol)"
+    )
