@@ -15,7 +15,6 @@ from uavtrack.errors import (
     RunExistsError,
 )
 from uavtrack.harness import noise_rng
-from uavtrack.results import prompt_sensitivity
 from uavtrack.suites import build_suite
 
 # Two short episodes keep the harness tests fast; the full suites run in the slow tests.
@@ -251,15 +250,12 @@ def test_resume_refuses_a_changed_model_at_the_same_path(tmp_path, models):
 
 
 def test_prompt_sensitivity_normalises_within_each_town():
+    spec = uavtrack.sample_spec("Town02", seed=1, target_type="vehicle", distance="close")
+    template = uavtrack.run_builtin([spec], "hover")[0]
+
     def eps(town, group, target, tracked, success):
-        return {
-            "town": town,
-            "group": group,
-            "target_type": target,
-            "tracked_steps": tracked,
-            "success": success,
-            "collision": False,
-        }
+        e = dict(template, town=town, group=group, target_type=target)
+        return e | {"tracked_steps": tracked, "success": success}
 
     episodes = [
         eps("A", "object", "vehicle", 100, True),
@@ -269,12 +265,17 @@ def test_prompt_sensitivity_normalises_within_each_town():
         eps("B", "verb", "vehicle", 50, True),
         eps("B", "distance", "vehicle", 200, True),
     ]
-    sens = prompt_sensitivity(episodes)["vehicle"]
+    summary = uavtrack.summarize(episodes)
+    sens = summary["prompt_sensitivity"]["vehicle"]
     assert sens["atf"]["normalised"] == {"object": 1.0, "verb": 1.5, "distance": 3.5}
     assert sens["atf"]["towns"] == ["A", "B"]
     # SR: town A's lowest is 0 and town B's too, so neither can be normalised.
     assert sens["sr"]["towns"] == [] and sens["sr"]["normalised"]["verb"] is None
-    assert prompt_sensitivity(episodes)["pedestrian"]["atf"]["towns"] == []
+    assert summary["prompt_sensitivity"]["pedestrian"]["atf"]["towns"] == []
+    assert summary["by_group"]["verb/vehicle"]["episodes"] == 2
+    # Without groups (the seen and unseen suites) neither key is there.
+    plain = uavtrack.summarize([dict(e, group=None) for e in episodes])
+    assert "by_group" not in plain and "prompt_sensitivity" not in plain
 
 
 def test_zero_shot_run_has_group_and_sensitivity_tables(tmp_path):

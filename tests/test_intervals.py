@@ -11,11 +11,10 @@ from PIL import Image
 
 import uavtrack
 from uavtrack import cli
-from uavtrack.errors import InvalidParameterError
+from uavtrack.errors import InvalidParameterError, SpecError
 from uavtrack.paper import paper_runs
 from uavtrack.plots import cell_chart
 from uavtrack.results import EvaluationResults
-from uavtrack.scoring import aggregate_groups
 from uavtrack.tables import overall_table, town_table, zero_shot_group_table
 
 Z = 1.959964
@@ -83,11 +82,20 @@ def test_atf_interval_narrows_with_more_episodes(results):
     assert width["many"] < width["few"] / 3
 
 
-def test_aggregate_groups_is_the_cores_aggregation(results):
-    by_cell = aggregate_groups(results, lambda e: f"{e['target_type']}/{e['distance']}")
-    assert by_cell == uavtrack.summarize(results)["by_cell"]
-    with pytest.raises(InvalidParameterError, match="successes"):
-        uavtrack._core.aggregate_groups(["a", "b"], [True], [1, 2], [False, False])
+def test_the_progress_tally_and_the_summary_are_one_aggregation(results):
+    tally = uavtrack._core.Summarizer()
+    for r in results:
+        tally.add(r)
+    overall = uavtrack.summarize(results)["overall"]
+    assert len(tally) == len(results) and (tally.sr, tally.atf) == (overall["sr"], overall["atf"])
+    assert tally.summary() == uavtrack.summarize(results)
+    broken = [results[0], {k: v for k, v in results[1].items() if k != "tracked_steps"}]
+    with pytest.raises(
+        SpecError, match="invalid episode result: episode 1: missing field `tracked_steps`"
+    ):
+        uavtrack.summarize(broken)
+    with pytest.raises(InvalidParameterError, match="a list of episode results"):
+        uavtrack.summarize(results[0])
 
 
 def test_build_summary_nests_town_cells_and_gives_zero_shot_groups_intervals(tmp_path):

@@ -2,8 +2,9 @@
 
 The tight loop per step: assemble the :class:`~uavtrack.PolicyBatch` with what the policy
 asks for (4-frame history, state, instructions, seeded noise, the privileged expert), call
-``policy.run``, hand the chunk to the world. The call and the whole step are timed with ``time.perf_counter_ns``. Latency mode (batch 1) is the default; with
-``batch=N`` N worlds step together and the policy sees one batched call per step.
+``policy.run``, hand the chunk to the world. The call and the whole step are timed with
+``time.perf_counter_ns``. Latency mode (batch 1) is the default; with ``batch=N`` N worlds
+step together and the policy sees one batched call per step.
 
 Every finished episode is appended and flushed to ``episodes.jsonl`` at once, so a killed run
 loses nothing finished and ``resume=True`` runs only what is missing. All arguments and the run
@@ -484,8 +485,9 @@ def _execute(
     from tqdm import tqdm
 
     total = len(todo) + len(finished)
-    successes = sum(bool(e["success"]) for e in finished)
-    tracked = sum(e["tracked_steps"] for e in finished)
+    # The bar's SR and ATF are the core's running tally of the same aggregation as the summary.
+    tally = _core.Summarizer()
+    tally.extend(list(finished))
     count, steps = len(finished), 0
     warm = _Warmup(warmup)
     writer = RunWriter(run_dir)
@@ -508,9 +510,8 @@ def _execute(
                 writer.write(record, timing)
                 count += 1
                 steps += record["steps"]
-                successes += bool(record["success"])
-                tracked += record["tracked_steps"]
-                bar.set_postfix(SR=f"{successes / count:.2f}", ATF=f"{tracked / count:.0f}")
+                tally.add(record)
+                bar.set_postfix(SR=f"{tally.sr:.2f}", ATF=f"{tally.atf:.0f}")
                 bar.update(1)
     finally:
         writer.close()

@@ -17,7 +17,8 @@ from functools import cache
 from . import _core
 
 SPLITS: tuple[str, ...] = ("seen", "zero-shot")
-GROUPS: tuple[str, ...] = ("verb", "object", "distance")
+# The zero-shot table's substitution groups, as the core defines them (protocol.rs).
+GROUPS: tuple[str, ...] = tuple(_core.protocol_constants()["SUBSTITUTION_GROUPS"])
 _WORD_TO_DISTANCE = {"close": "close", "suitable": "suitable", "long": "far"}
 _BASE = re.compile(r"^Track the (?P<phrase>.+) at a (?P<word>close|suitable|long) distance\.$")
 

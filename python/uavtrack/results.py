@@ -24,7 +24,6 @@ import numpy as np
 
 from .errors import DamagedRunError, InvalidParameterError, ProtocolMismatchError, SpecError
 from .measure_tables import slices_sr_table, slices_table
-from .prompts import GROUPS
 from .protocol import describe
 from .runs import (
     committed_timings,
@@ -35,8 +34,7 @@ from .runs import (
     read_timings,
     repair_tail,
 )
-from .scoring import aggregate_groups, summarize
-from .specs import TARGET_TYPES
+from .scoring import summarize
 from .tables import (
     Table,
     latency_table,
@@ -106,46 +104,13 @@ def latency_summary(timings: Iterable[dict[str, Any]]) -> dict[str, Any] | None:
     return out
 
 
-def prompt_sensitivity(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """The paper's intra-map normalisation over the zero-shot substitution groups.
-
-    Per town and target type, the lowest of the three groups' ATF (and SR) is 1.0 and the
-    other groups are divided by it; the ratios are then averaged over the towns. A town
-    missing a group, or whose lowest value is 0, cannot be normalised and is skipped.
-    """
-    towns = sorted({e["town"] for e in episodes})
-    stats = aggregate_groups(episodes, lambda e: f"{e['town']}/{e['target_type']}/{e['group']}")
-    out: dict[str, Any] = {}
-    for t in TARGET_TYPES:
-        out[t] = {}
-        for metric in ("atf", "sr"):
-            ratios: dict[str, list[float]] = {g: [] for g in GROUPS}
-            used = []
-            for town in towns:
-                vals = {g: stats[k][metric] for g in GROUPS if (k := f"{town}/{t}/{g}") in stats}
-                if len(vals) < len(GROUPS) or min(vals.values()) <= 0:
-                    continue
-                low = min(vals.values())
-                for g in GROUPS:
-                    ratios[g].append(vals[g] / low)
-                used.append(town)
-            out[t][metric] = {
-                "normalised": {g: float(np.mean(r)) if r else None for g, r in ratios.items()},
-                "towns": used,
-            }
-    return out
-
-
 def build_summary(
     run: dict[str, Any], episodes: Sequence[dict[str, Any]], timings: Sequence[dict[str, Any]]
 ) -> dict[str, Any]:
-    """The run's summary: SR / ATF overall, per cell, town and town x cell; latency; groups.
+    """The run's summary: its episodes aggregated by the core, what was run, latency, counts.
 
-    Every aggregate carries its 95% intervals (``sr_ci``, ``atf_ci``; see
-    :func:`uavtrack.summarize`), the zero-shot groups' included. From the core too: the
-    per-episode measures' means overall and per cell (``measures``), SR / ATF by the target's
-    speed bin (``by_speed``, bins in ``speed_bins``) and by look-alikes (``by_lookalikes``,
-    ``by_lookalikes_visible``); null measures (old episode lines) are skipped.
+    The aggregation is :func:`uavtrack.summarize`'s: SR / ATF with intervals overall, per
+    cell, town, town x cell and zero-shot group, prompt sensitivity and the measures.
     """
     summary: dict[str, Any] = {
         "policy": run["policy"],
@@ -154,19 +119,7 @@ def build_summary(
         "protocol_label": run.get("protocol_label"),
         "run": run,
     }
-    summary |= summarize(episodes) if episodes else {"overall": {}, "by_cell": {}, "by_town": {}}
-    # The core keys town x cell as "town/target/distance"; the tables want {town: {cell: ...}}.
-    by_town_cell: dict[str, dict[str, Any]] = {}
-    for key, agg in summary.get("by_town_cell", {}).items():
-        town, target, distance = key.rsplit("/", 2)
-        by_town_cell.setdefault(town, {})[f"{target}/{distance}"] = agg
-    summary["by_town_cell"] = by_town_cell
-    if run["suite"] == "zero-shot":
-        groups = aggregate_groups(episodes, lambda e: f"{e['group']}/{e['target_type']}")
-        summary["by_group"] = {
-            k: groups[k] for g in GROUPS for t in TARGET_TYPES if (k := f"{g}/{t}") in groups
-        }
-        summary["prompt_sensitivity"] = prompt_sensitivity(episodes)
+    summary |= summarize(episodes)
     summary["latency"] = latency_summary(timings)
     summary["finished"] = len(episodes)
     summary["total"] = len(run["keys"])

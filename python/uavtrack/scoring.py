@@ -1,9 +1,8 @@
-"""Closed-loop runs of the built-in policies and SR / ATF aggregation (both in Rust)."""
+"""Closed-loop runs of the built-in policies and the SR / ATF summary (both in Rust)."""
 
 from __future__ import annotations
 
-import json
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from . import _core
@@ -36,42 +35,35 @@ def run_builtin(
     if isinstance(specs, (str, dict)):
         raise InvalidParameterError("run_builtin needs a list of specs (dicts or JSON)")
     texts = [spec_to_json(s) for s in specs]
-    return [json.loads(r) for r in _core.run_builtin(texts, policy, threads)]
+    return _core.run_builtin(texts, policy, threads)
 
 
 def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """SR and ATF overall and per town, target type, distance and (target, distance) cell.
+    """SR and ATF overall and per town, target type, distance, cell, town x cell and group.
+
+    One aggregation, in the core (``uavtrack_core::summary``); each result crosses into Rust
+    once and the summary comes back as Python objects.
 
     Each group is ``{"episodes", "successes", "collisions", "sr", "sr_ci", "atf", "atf_ci"}``;
     SR and its interval are fractions. ``sr_ci`` is the 95% Wilson score interval, ``atf_ci``
     the 95% percentile bootstrap interval of the mean (2,000 resamples, fixed seed, so the same
-    episodes always give the same interval); ``intervals`` describes both.
+    episodes always give the same interval); ``intervals`` describes both. ``by_town_cell`` is
+    keyed by town, then ``"target/distance"``.
+
+    Results with a zero-shot ``group`` also give ``by_group`` (``"group/target"``) and
+    ``prompt_sensitivity`` (the paper's intra-map normalisation: per town and target type the
+    lowest group's ATF, and SR, is 1.0 and the others are divided by it, then averaged over the
+    towns; a town missing a group or whose lowest value is 0 is skipped).
 
     Also: ``measures`` (``overall`` and ``by_cell``: the means of the per-episode measures,
     each over the episodes that have it), ``by_speed`` (``"target/bin"``; the bins per target
     type in ``speed_bins``), ``by_lookalikes`` and ``by_lookalikes_visible``
     (``"target/none"``, ``"target/any"``).
+
+    Raises:
+        InvalidParameterError: `results` is not a list of result dicts.
+        SpecError: a result lacks a field the core needs (the result's position named).
     """
-    return json.loads(_core.summarize([json.dumps(r) for r in results]))
-
-
-def aggregate_groups(
-    episodes: Sequence[dict[str, Any]], key: Callable[[dict[str, Any]], str]
-) -> dict[str, dict[str, Any]]:
-    """SR and ATF with their 95% intervals per group of episodes, as :func:`summarize` gives them.
-
-    Args:
-        episodes: Dicts with at least ``success``, ``tracked_steps`` and ``collision``.
-        key: The group of an episode.
-
-    Returns:
-        ``{group: aggregate}`` in sorted group order, one entry per group that has episodes.
-    """
-    return json.loads(
-        _core.aggregate_groups(
-            [key(e) for e in episodes],
-            [bool(e["success"]) for e in episodes],
-            [int(e["tracked_steps"]) for e in episodes],
-            [bool(e["collision"]) for e in episodes],
-        )
-    )
+    if isinstance(results, (str, dict)):
+        raise InvalidParameterError("summarize needs a list of episode results (dicts)")
+    return _core.summarize(list(results))

@@ -32,6 +32,10 @@ pub enum CoreError {
     /// A malformed episode spec (JSON or values).
     #[error("invalid episode spec: {0}")]
     Spec(String),
+
+    /// An episode result that the summary cannot read (a damaged or hand-made line).
+    #[error("invalid episode result: {0}")]
+    EpisodeResult(String),
 }
 
 pub type Result<T> = std::result::Result<T, CoreError>;

@@ -170,6 +170,9 @@ pub const N_PROMPTS: usize = 176;
 pub const N_SEEN_PROMPTS: usize = 136;
 /// Zero-shot instructions (the appendix table, verbatim).
 pub const N_ZERO_SHOT_PROMPTS: usize = 40;
+/// The zero-shot table's single-variable substitution groups ("Verb Changed", "Object
+/// Changed", "Distance Changed"); the prompt-sensitivity table normalises across them.
+pub const SUBSTITUTION_GROUPS: [&str; 3] = ["verb", "object", "distance"];
 
 // Efficiency: "Inference Efficiency Comparison".
 /// UAV-Track VLA's mean single-step inference latency, seconds.

@@ -292,11 +292,19 @@ pub struct Aggregate {
     /// Success rate, a fraction.
     pub sr: f64,
     /// Wilson score interval of `sr` (fractions).
+    #[serde(serialize_with = "interval")]
     pub sr_ci: [f64; 2],
     /// Average tracked frames.
     pub atf: f64,
     /// Percentile bootstrap interval of `atf` (frames).
+    #[serde(serialize_with = "interval")]
     pub atf_ci: [f64; 2],
+}
+
+/// An interval as the sequence `[lo, hi]`, in JSON and in Python alike (serde would make a
+/// fixed-size array a tuple).
+fn interval<S: serde::Serializer>(bounds: &[f64; 2], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(bounds)
 }
 
 /// Aggregates episode outcomes.

@@ -1,4 +1,4 @@
-//! Module-level functions: episode sampling, built-in closed-loop runs, aggregation, camera.
+//! Module-level functions: episode sampling, built-in closed-loop runs, the camera.
 
 use crate::errors::IntoPyResult;
 use crate::gil::enter_core;
@@ -6,13 +6,12 @@ use crate::world::config;
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use serde_json::json;
 use uavtrack_core::actors::TargetType;
 use uavtrack_core::episode::EpisodeSpec;
 use uavtrack_core::geometry::{CameraModel, Pose4, Vec3};
 use uavtrack_core::protocol::Protocol;
 use uavtrack_core::runner::{run_episodes, BuiltinPolicy};
-use uavtrack_core::scoring::{aggregate_keyed, DistanceCategory, EpisodeResult, Outcome};
+use uavtrack_core::scoring::DistanceCategory;
 use uavtrack_core::{CoreError, Result};
 
 /// Samples an episode spec under a protocol (JSON; the default preset if None); returns it as JSON.
@@ -59,84 +58,28 @@ pub fn validate_spec(py: Python<'_>, spec_json: &str) -> PyResult<String> {
     })
 }
 
-/// Runs episodes to their end with a built-in policy ("expert", "perturbed", "hover") in parallel.
+/// Runs episodes to their end with a built-in policy ("expert", "perturbed", "hover") in
+/// parallel; returns one result dict per spec.
 #[pyfunction]
 #[pyo3(signature = (spec_jsons, policy, threads = 0, ticks_per_step = 5))]
-pub fn run_builtin(
-    py: Python<'_>,
+pub fn run_builtin<'py>(
+    py: Python<'py>,
     spec_jsons: Vec<String>,
     policy: &str,
     threads: usize,
     ticks_per_step: usize,
-) -> PyResult<Vec<String>> {
-    enter_core(py, || {
+) -> PyResult<Bound<'py, PyAny>> {
+    let results = enter_core(py, || {
         let policy = BuiltinPolicy::parse(policy)?;
         let specs = spec_jsons
             .iter()
             .map(|s| EpisodeSpec::from_json(s))
             .collect::<Result<Vec<_>>>()?;
-        config(ticks_per_step, false, false).validate()?;
-        let results = run_episodes(
-            &specs,
-            policy,
-            &config(ticks_per_step, false, false),
-            threads,
-        )?;
-        Ok(results
-            .iter()
-            .map(|r| serde_json::to_string(r).unwrap_or_default())
-            .collect())
-    })
-}
-
-/// SR / ATF with 95% intervals over episode results (JSON lines), overall and per town, target
-/// type, distance and cell, and how the intervals were made (`intervals`); with the measures'
-/// means overall and per cell (`measures`), SR / ATF by speed bin (`by_speed`, bins in
-/// `speed_bins`) and by look-alikes (`by_lookalikes`, `by_lookalikes_visible`).
-#[pyfunction]
-pub fn summarize(py: Python<'_>, result_jsons: Vec<String>) -> PyResult<String> {
-    let results: Vec<EpisodeResult> = result_jsons
-        .iter()
-        .map(|s| {
-            serde_json::from_str(s).map_err(|e| CoreError::Spec(format!("bad episode result: {e}")))
-        })
-        .collect::<Result<_>>()
-        .py_err(py)?;
-    Ok(serde_json::to_string(&uavtrack_core::summary::summarize(&results)).unwrap_or_default())
-}
-
-/// SR / ATF with 95% intervals per group: episode `i` (its success, tracked steps and collision)
-/// belongs to group `keys[i]`. Returns `{key: aggregate}` as JSON.
-#[pyfunction]
-pub fn aggregate_groups(
-    py: Python<'_>,
-    keys: Vec<String>,
-    successes: Vec<bool>,
-    tracked_steps: Vec<u32>,
-    collisions: Vec<bool>,
-) -> PyResult<String> {
-    enter_core(py, || {
-        let n = keys.len();
-        for (name, len) in [
-            ("successes", successes.len()),
-            ("tracked_steps", tracked_steps.len()),
-            ("collisions", collisions.len()),
-        ] {
-            if len != n {
-                return Err(CoreError::InvalidParameter {
-                    name: name.into(),
-                    got: format!("{len} values"),
-                    expected: format!("one per key ({n})"),
-                });
-            }
-        }
-        let outcomes = (0..n).map(|i| Outcome {
-            success: successes[i],
-            collision: collisions[i],
-            tracked_steps: tracked_steps[i],
-        });
-        Ok(json!(aggregate_keyed(keys.into_iter().zip(outcomes))).to_string())
-    })
+        let config = config(ticks_per_step, false, false);
+        config.validate()?;
+        run_episodes(&specs, policy, &config, threads)
+    })?;
+    Ok(pythonize::pythonize(py, &results)?)
 }
 
 fn pose_of(p: [f32; 4]) -> Pose4 {

@@ -28,7 +28,7 @@ pub fn to_py(py: Python<'_>, e: CoreError) -> PyErr {
         CoreError::ActionShape { .. } => raise(py, "InvalidActionError", msg, true),
         CoreError::EpisodeNotRunning(_) => raise(py, "EpisodeNotRunningError", msg, false),
         CoreError::Sampling { .. } => raise(py, "SamplingError", msg, false),
-        CoreError::Spec(_) => raise(py, "SpecError", msg, true),
+        CoreError::Spec(_) | CoreError::EpisodeResult(_) => raise(py, "SpecError", msg, true),
     }
 }
 

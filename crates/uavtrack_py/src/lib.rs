@@ -7,6 +7,7 @@ mod errors;
 mod gil;
 mod protocol;
 mod suite;
+mod summary;
 mod town;
 mod vec_world;
 mod world;
@@ -26,8 +27,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(episodes::validate_spec, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::seen_instructions, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::run_builtin, m)?)?;
-    m.add_function(wrap_pyfunction!(episodes::summarize, m)?)?;
-    m.add_function(wrap_pyfunction!(episodes::aggregate_groups, m)?)?;
+    m.add_class::<summary::PySummarizer>()?;
+    m.add_function(wrap_pyfunction!(summary::summarize, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::project_points, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::camera_model, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::relative_pose, m)?)?;

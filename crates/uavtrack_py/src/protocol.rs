@@ -24,6 +24,7 @@ pub fn validate_protocol(py: Python<'_>, protocol_json: &str) -> PyResult<(Strin
 pub fn protocol_constants(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("PRESETS", Protocol::PRESETS.to_vec())?;
+    d.set_item("SUBSTITUTION_GROUPS", p::SUBSTITUTION_GROUPS.to_vec())?;
     d.set_item("CAMERA_WIDTH", p::CAMERA_WIDTH)?;
     d.set_item("CAMERA_HEIGHT", p::CAMERA_HEIGHT)?;
     d.set_item("CAMERA_HFOV_DEG", p::CAMERA_HFOV_DEG)?;

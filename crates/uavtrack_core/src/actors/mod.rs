@@ -27,6 +27,8 @@ pub enum TargetType {
 }
 
 impl TargetType {
+    pub const ALL: [TargetType; 2] = [Self::Vehicle, Self::Pedestrian];
+
     pub fn as_str(self) -> &'static str {
         match self {
             TargetType::Vehicle => "vehicle",
