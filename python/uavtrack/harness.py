@@ -449,7 +449,7 @@ def evaluate(
             )
         finally:
             # Also after a failure or an interrupt: the finished episodes get their tables.
-            results = EvaluationResults.load(run_dir)
+            results = EvaluationResults.load(run_dir, with_throughput=False)
             results.summary["throughput"] = throughput
             write_json(run_dir / SUMMARY, results.summary)
             for table in results.tables():

@@ -238,8 +238,11 @@ class EvaluationResults:
         return "\n\n".join(t.markdown() for t in tables)
 
     @classmethod
-    def load(cls, run_dir: str | Path) -> EvaluationResults:
+    def load(cls, run_dir: str | Path, *, with_throughput: bool = True) -> EvaluationResults:
         """Reads a run directory (its summary is rebuilt from the episode lines).
+
+        `with_throughput` False skips the throughput saved in ``summary.json`` (the harness,
+        which is about to replace it, so that a damaged file is reported once, not twice).
 
         A damaged ``summary.json`` is rebuilt, with a
         :class:`~uavtrack.errors.DamagedRunWarning`; latency lines count once per committed
@@ -269,7 +272,7 @@ class EvaluationResults:
                 "delete that line and pass --resume to run its episode again, or --overwrite to "
                 "start the run again",
             ) from e
-        summary["throughput"] = read_throughput(d / SUMMARY)
+        summary["throughput"] = read_throughput(d / SUMMARY) if with_throughput else None
         return cls(d, run, episodes, summary, timings)
 
 
