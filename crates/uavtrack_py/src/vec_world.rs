@@ -1,10 +1,10 @@
 //! `uavtrack._core.VecWorld`: N worlds stepped together on a rayon pool, GIL released.
 
-use crate::convert::{chunks_from, pose4};
+use crate::convert::{chunks_from, steps_to_dict};
 use crate::errors::IntoPyResult;
 use crate::gil::enter_core;
 use crate::world::{config, parse_mode};
-use numpy::{PyArray1, PyArray2, PyArray3, PyArray5, PyArrayMethods};
+use numpy::{PyArray1, PyArray3, PyArray5, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use uavtrack_core::episode::EpisodeSpec;
@@ -14,53 +14,6 @@ use uavtrack_core::world::{StepOutput, CHUNK_LEN};
 #[pyclass(name = "VecWorld", module = "uavtrack._core")]
 pub struct PyVecWorld {
     inner: VecWorld,
-}
-
-fn outputs_to_dict<'py>(py: Python<'py>, outs: &[StepOutput]) -> PyResult<Bound<'py, PyDict>> {
-    let n = outs.len();
-    let d = PyDict::new(py);
-    let stack4 = |f: &dyn Fn(&StepOutput) -> [f32; 4]| -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let v: Vec<f32> = outs.iter().flat_map(f).collect();
-        PyArray1::from_vec(py, v).reshape([n, 4])
-    };
-    d.set_item("state", stack4(&|o| o.state)?)?;
-    d.set_item("target_pose", stack4(&|o| o.target_pose)?)?;
-    d.set_item("uav_pose", stack4(&|o| pose4(&o.uav))?)?;
-    d.set_item("target_world_pose", stack4(&|o| pose4(&o.target_world))?)?;
-    let bools = |f: &dyn Fn(&StepOutput) -> bool| {
-        PyArray1::from_vec(py, outs.iter().map(f).collect::<Vec<bool>>())
-    };
-    d.set_item("tracked", bools(&|o| o.score.tracked))?;
-    d.set_item("valid_control", bools(&|o| o.score.valid_control))?;
-    d.set_item("in_fov", bools(&|o| o.score.in_fov))?;
-    d.set_item("done", bools(&|o| o.done()))?;
-    d.set_item(
-        "visible_fraction",
-        PyArray1::from_vec(
-            py,
-            outs.iter()
-                .map(|o| o.visibility.visible_fraction)
-                .collect::<Vec<f32>>(),
-        ),
-    )?;
-    d.set_item(
-        "distance",
-        PyArray1::from_vec(
-            py,
-            outs.iter().map(|o| o.score.distance).collect::<Vec<f32>>(),
-        ),
-    )?;
-    d.set_item(
-        "step",
-        PyArray1::from_vec(py, outs.iter().map(|o| o.step).collect::<Vec<u32>>()),
-    )?;
-    d.set_item(
-        "termination",
-        outs.iter()
-            .map(|o| o.termination.as_str())
-            .collect::<Vec<_>>(),
-    )?;
-    Ok(d)
 }
 
 #[pymethods]
@@ -97,7 +50,7 @@ impl PyVecWorld {
         let chunks = chunks_from(py, actions, Some(self.inner.len()))?;
         let inner = &mut self.inner;
         let outs = enter_core(py, || inner.step(&chunks))?;
-        outputs_to_dict(py, &outs)
+        steps_to_dict(py, &outs)
     }
 
     /// The expert's chunks for all worlds, float32 [N, 25, 4].
@@ -115,7 +68,7 @@ impl PyVecWorld {
         PyArray1::from_vec(py, flat).reshape([n, CHUNK_LEN, 4])
     }
 
-    /// Starts a new episode in world `index`; returns its first output.
+    /// Starts a new episode in world `index`; returns its first output (a batch of one).
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
@@ -127,16 +80,15 @@ impl PyVecWorld {
             let spec = EpisodeSpec::from_json(spec_json)?;
             inner.reset(index, spec).copied()
         })?;
-        outputs_to_dict(py, &[out])
+        steps_to_dict(py, &[out])
     }
 
     /// The latest outputs of all worlds.
     fn observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let outs: Vec<StepOutput> = self.inner.worlds.iter().map(|w| *w.last()).collect();
-        outputs_to_dict(py, &outs)
+        steps_to_dict(py, &outs)
     }
 
-    /// All worlds' frame histories, uint8 [N, 4, 224, 224, 3], or None without images.
     /// The frame histories of the worlds at `indices` (all worlds by default), uint8
     /// [K, 4, 224, 224, 3]; None without images.
     #[pyo3(signature = (indices = None))]
