@@ -123,33 +123,45 @@ def test_vec_env_matches_single_envs():
     for env, spec in zip(singles, specs, strict=True):
         env.reset(options={"spec": spec})
     vec = uavtrack.VecEnv(specs, threads=2)
+    vec.reset()
+    ended = np.zeros(3, dtype=bool)
     for _ in range(40):
         chunks = vec.expert_actions("perturbed")
         single_chunks = np.stack([e.expert_action("perturbed") for e in singles])
-        np.testing.assert_array_equal(chunks, single_chunks)
-        out = vec.step(chunks)
+        np.testing.assert_array_equal(chunks[~ended], single_chunks[~ended])
+        obs, rewards, terminations, truncations, infos = vec.step(chunks)
         for i, env in enumerate(singles):
-            if env.world.done:
+            if ended[i]:
                 continue
-            _, _, _, _, info = env.step(single_chunks[i])
-            np.testing.assert_array_equal(out["uav_pose"][i], info["uav_pose"])
-            assert out["tracked"][i] == info["tracked"]
+            o, reward, terminated, truncated, info = env.step(single_chunks[i])
+            np.testing.assert_array_equal(infos["uav_pose"][i], info["uav_pose"])
+            np.testing.assert_array_equal(obs["images"][i], o["images"])
+            assert infos["tracked"][i] == info["tracked"] and rewards[i] == reward
+            assert (terminations[i], truncations[i]) == (terminated, truncated)
+            assert infos["instruction"][i] == info["instruction"]
+            ended[i] = terminated or truncated
+            if ended[i]:  # the result before the autoreset replaces the episode
+                assert vec.results()[i] == env.result()
     with pytest.raises(InvalidActionError, match=r"\(3, 25, 4\)"):
         vec.step(np.zeros((2, 25, 4), np.float32))
     results = vec.results()
-    assert [json.loads(vec._world.result_json(i)) for i in range(3)] == results
-    assert results[1] == singles[1].result()
+    assert [json.loads(vec.world.result_json(i)) for i in range(3)] == results
+    if not ended[1]:
+        assert results[1] == singles[1].result()
     with pytest.raises(uavtrack.errors.InvalidParameterError, match="index"):
-        vec._world.result_json(3)
+        vec.world.result_json(3)
 
 
 def test_vec_env_thread_count_does_not_matter():
     specs = [uavtrack.sample_spec("Town01", s, "pedestrian", "suitable") for s in range(4)]
-    a, b = uavtrack.VecEnv(specs, threads=1), uavtrack.VecEnv(specs, threads=2)
+    a = uavtrack.VecEnv(specs, threads=1, images=False)
+    b = uavtrack.VecEnv(specs, threads=2, images=False)
+    a.reset(seed=0)
+    b.reset(seed=0)
     for _ in range(60):
         oa = a.step(a.expert_actions("perturbed"))
         ob = b.step(b.expert_actions("perturbed"))
-        np.testing.assert_array_equal(oa["uav_pose"], ob["uav_pose"])
+        np.testing.assert_array_equal(oa[4]["uav_pose"], ob[4]["uav_pose"])
     assert a.results() == b.results()
     out = a.reset_at(0, specs[1])
     assert out["step"][0] == 0

@@ -57,9 +57,11 @@ def test_night_is_darker_than_noon(vehicle_spec):
 def test_vec_env_renders_all_worlds():
     specs = [uavtrack.sample_spec("Town02", s, "vehicle", "close") for s in range(3)]
     vec = uavtrack.VecEnv(specs, threads=2, images=True)
-    vec.step(vec.expert_actions())
+    vec.reset()
+    obs, *_ = vec.step(vec.expert_actions())
     images = vec.images()
     assert images.shape == (3, 4, 224, 224, 3)
+    np.testing.assert_array_equal(obs["images"], images)
     single = uavtrack.TrackingEnv()
     single.reset(options={"spec": specs[1]})
     obs, *_ = single.step(single.expert_action())
@@ -67,7 +69,9 @@ def test_vec_env_renders_all_worlds():
     np.testing.assert_array_equal(vec.images([2, 1]), images[[2, 1]])
     with pytest.raises(uavtrack.errors.InvalidParameterError, match="indices"):
         vec.images([3])
-    assert uavtrack.VecEnv(specs[:1]).images() is None
+    no_images = uavtrack.VecEnv(specs[:1], images=False)
+    obs, _ = no_images.reset()
+    assert no_images.images() is None and "images" not in obs
 
 
 def test_topdown_and_cli_render(tmp_path, vehicle_spec):

@@ -10,7 +10,7 @@ from __future__ import annotations
 from . import errors
 from ._core import Town, camera_model, project_points, relative_pose
 from ._core import __version__ as __version__
-from .env import TrackingEnv, VecEnv, check_env
+from .env import ENV_ID, TrackingEnv, VecEnv, check_env, register_envs
 from .harness import evaluate
 from .policy import BuiltinPolicy, OnnxPolicy, load_policy
 from .prompts import Prompt, all_prompts, seen_prompts, zero_shot_prompts
@@ -31,10 +31,14 @@ from .suites import SUITES, Episode, build_suite
 
 Env = TrackingEnv
 
+# gymnasium.make / make_vec("uavtrack/Tracking-v0"); a re-import leaves the registry as it is.
+register_envs()
+
 __all__ = [
     "ALL_TOWNS",
     "BUILTIN_POLICIES",
     "DISTANCES",
+    "ENV_ID",
     "BuiltinPolicy",
     "Env",
     "Episode",

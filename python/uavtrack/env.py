@@ -89,6 +89,29 @@ def as_actions(actions: Any, lead: tuple[int, ...] = ()) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.float32)
 
 
+def _sample(
+    rng: np.random.Generator,
+    towns: Sequence[str],
+    target_types: Sequence[str],
+    distances: Sequence[str],
+    spec_options: dict[str, Any],
+) -> Spec:
+    """An episode drawn from `rng`: town, target type and distance, then the spec's seed."""
+    town = towns[int(rng.integers(len(towns)))]
+    target = target_types[int(rng.integers(len(target_types)))]
+    distance = distances[int(rng.integers(len(distances)))]
+    seed = int(rng.integers(0, 2**62))
+    return sample_spec(town, seed, target, distance, **spec_options)
+
+
+def _outcome(termination: Any) -> tuple[Any, Any]:
+    """(terminated, truncated) from termination names, a str or an array of them.
+
+    A fatal failure (``lost``) or a collision terminates; the success horizon truncates.
+    """
+    return (termination == "lost") | (termination == "collision"), termination == "success"
+
+
 def _obs(out: dict[str, Any], world: _core.World) -> dict[str, np.ndarray]:
     obs = {"state": out["state"], "target_pose": out["target_pose"]}
     images = world.images()
@@ -142,12 +165,9 @@ class TrackingEnv(gym.Env):
         self._world: _core.World | None = None
 
     def _sample(self) -> Spec:
-        rng = self.np_random
-        town = self.towns[int(rng.integers(len(self.towns)))]
-        target = self.target_types[int(rng.integers(len(self.target_types)))]
-        distance = self.distances[int(rng.integers(len(self.distances)))]
-        seed = int(rng.integers(0, 2**62))
-        return sample_spec(town, seed, target, distance, **self.spec_options)
+        return _sample(
+            self.np_random, self.towns, self.target_types, self.distances, self.spec_options
+        )
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -191,8 +211,7 @@ class TrackingEnv(gym.Env):
             EpisodeNotRunningError: the episode has ended; call reset.
         """
         out = self.world.step(as_actions(action))
-        terminated = out["termination"] in ("lost", "collision")
-        truncated = out["termination"] == "success"
+        terminated, truncated = _outcome(out["termination"])
         return _obs(out, self.world), float(out["tracked"]), terminated, truncated, self._info(out)
 
     def render_camera(self, native: bool = False) -> np.ndarray:
@@ -208,38 +227,198 @@ class TrackingEnv(gym.Env):
         return json.loads(self.world.result_json())
 
 
-class VecEnv:
-    """N worlds stepped together in Rust.
+NUM_ENVS_MAX = 4096
 
-    Finished worlds hold their last output until :meth:`reset_at` starts a new episode there.
+
+def _spec_texts(name: str, specs: Any) -> list[str]:
+    """Specs (dicts or JSON) as JSON texts, each validated by the core.
+
+    Raises:
+        InvalidParameterError: not a non-empty list of specs.
+    """
+    if isinstance(specs, (str, dict)) or not isinstance(specs, Sequence) or len(specs) == 0:
+        raise InvalidParameterError(
+            f"invalid {name} ({type(specs).__name__}); expected a non-empty list of specs "
+            "(dicts or JSON)"
+        )
+    return [spec_to_json(s) for s in specs]
+
+
+class VecEnv(gym.vector.VectorEnv):
+    """N worlds stepped together in Rust: a ``gymnasium.vector.VectorEnv``.
+
+    The observations, rewards, ``terminated`` and ``truncated`` of world ``i`` are those of a
+    :class:`TrackingEnv` given the same episode and actions, stacked along a leading axis;
+    ``infos`` holds every field of the step output stacked the same way (the keys of
+    ``TrackingEnv``'s info, each with Gymnasium's ``_key`` mask, all true), see
+    :meth:`uavtrack._core.VecWorld.step` for the array types.
+
+    Autoreset is Gymnasium's ``NEXT_STEP`` mode (``metadata["autoreset_mode"]``): the step
+    that ends world ``i``'s episode returns its last observation with ``terminated`` or
+    ``truncated`` set; the next :meth:`step` ignores world ``i``'s action, starts a new
+    episode there and returns its first observation with reward 0 and both flags false.
+    New episodes are drawn from :attr:`np_random` (seeded by ``reset(seed=...)``) in world
+    order, so the same seed and actions give the same episodes for any thread count.
+
+    ``reset(options={"specs": [...]})`` starts the given N episodes; without them ``reset``
+    starts `specs` when they were given here, else N episodes drawn like
+    :class:`TrackingEnv`'s (from `towns`, `target_types`, `distances`).
 
     Args:
-        specs: One spec per world.
+        specs: The episodes every ``reset`` starts (one spec per world, dicts or JSON); without
+            them `num_envs` episodes are drawn.
+        num_envs: The number of worlds; needed without `specs`, else ``len(specs)``.
+        towns: Towns to draw episodes in (at reset without specs and at every autoreset).
+        target_types: Target types to draw from.
+        distances: Distance categories to draw from.
         threads: Rayon worker threads; 0 uses all cores. Results do not depend on it.
-        ticks_per_step: Control ticks per observation.
-        images: Render every world's camera after each step (in parallel, GIL released).
+        ticks_per_step: Control ticks per observation (5 at 25 Hz).
+        images: Render every world's camera (the ``images`` key, ``(N, 4, 224, 224, 3)``);
+            off, the env steps about 10x faster. The same flag as :class:`TrackingEnv`'s.
+        **spec_options: Passed to :func:`uavtrack.sample_spec` (horizon, tolerance, ...).
+
+    Raises:
+        InvalidParameterError: an argument out of range or of the wrong type.
     """
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(
         self,
-        specs: Sequence[Spec | str],
+        specs: Sequence[Spec | str] | None = None,
+        *,
+        num_envs: int | None = None,
+        towns: Sequence[str] = ("Town05",),
+        target_types: Sequence[str] = TARGET_TYPES,
+        distances: Sequence[str] = DISTANCES,
         threads: int = 0,
         ticks_per_step: int = TICKS_PER_STEP,
-        images: bool = False,
-    ):
-        if isinstance(specs, (str, dict)) or len(specs) == 0:
+        images: bool = True,
+        **spec_options: Any,
+    ) -> None:
+        super().__init__()
+        self._specs = None if specs is None else _spec_texts("specs", specs)
+        if num_envs is None:
+            if self._specs is None:
+                raise InvalidParameterError("VecEnv needs specs or num_envs; got neither")
+            num_envs = len(self._specs)
+        self.num_envs = check_int("num_envs", num_envs, 1, NUM_ENVS_MAX)
+        if self._specs is not None and self.num_envs != len(self._specs):
             raise InvalidParameterError(
-                f"invalid specs ({type(specs).__name__}); expected a non-empty list of specs "
-                "(dicts or JSON)"
+                f"invalid num_envs {num_envs}; expected len(specs) = {len(self._specs)}"
             )
-        threads = check_int("threads", threads, 0, THREADS_MAX)
-        ticks_per_step = check_int("ticks_per_step", ticks_per_step, 1, CHUNK_LEN)
-        images = check_bool("images", images)
-        texts = [spec_to_json(s) for s in specs]
-        self._world = _core.VecWorld(texts, threads, ticks_per_step, images)
-        self.num_envs = len(specs)
+        self.threads = check_int("threads", threads, 0, THREADS_MAX)
+        self.ticks_per_step = check_int("ticks_per_step", ticks_per_step, 1, CHUNK_LEN)
+        self.images_on = check_bool("images", images)
+        self.towns = check_names("towns", towns, ALL_TOWNS)
+        self.target_types = check_names("target_types", target_types, TARGET_TYPES)
+        self.distances = check_names("distances", distances, DISTANCES)
+        # One draw now, so that bad spec options fail here rather than at some autoreset.
+        sample_spec(self.towns[0], 0, self.target_types[0], self.distances[0], **spec_options)
+        self.spec_options = spec_options
         self.single_action_space = action_space()
-        self.single_observation_space = observation_space(images)
+        self.single_observation_space = observation_space(self.images_on)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs
+        )
+        self._world: _core.VecWorld | None = None
+        # Worlds whose episode ended at the last step: the next step starts a new one there.
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._instructions = np.full(self.num_envs, "", dtype=object)
+
+    @property
+    def world(self) -> _core.VecWorld:
+        """The running worlds; raises if `reset` was not called."""
+        if self._world is None:
+            raise EpisodeNotRunningError("call reset() before using the environment")
+        return self._world
+
+    def _draw(self) -> str:
+        spec = _sample(
+            self.np_random, self.towns, self.target_types, self.distances, self.spec_options
+        )
+        return json.dumps(spec)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Starts an episode in every world; returns the first observations and infos.
+
+        Raises:
+            InvalidParameterError: ``options["specs"]`` is not a list of `num_envs` specs.
+        """
+        super().reset(seed=seed)
+        given = (options or {}).get("specs")
+        if given is not None:
+            texts = _spec_texts('options["specs"]', given)
+            if len(texts) != self.num_envs:
+                raise InvalidParameterError(
+                    f'invalid options["specs"] ({len(texts)} specs); expected {self.num_envs}'
+                )
+        elif self._specs is not None:
+            texts = self._specs
+        else:
+            texts = [self._draw() for _ in range(self.num_envs)]
+        self._world = _core.VecWorld(texts, self.threads, self.ticks_per_step, self.images_on)
+        self._autoreset[:] = False
+        self._read_instructions()
+        out = self._world.observation()
+        return self._obs(out), self._infos(out)
+
+    def step(
+        self, actions: Any
+    ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Steps every world with its chunk, float ``(N, 25, 4)``.
+
+        Returns:
+            ``(obs, rewards, terminations, truncations, infos)``, each stacked over the worlds;
+            rewards are float64 (1.0 for a tracked step), the flags bool.
+
+        Raises:
+            InvalidActionError: wrong shape or dtype (NaN or Inf are an invalid control).
+            EpisodeNotRunningError: `reset` was not called.
+        """
+        world = self.world
+        chunks = as_actions(actions, (self.num_envs,))
+        # The worlds due for an autoreset are finished, so the core holds them and their
+        # actions are ignored; their rows are then replaced by their new episodes' starts.
+        out = world.step(chunks)
+        restarted = np.flatnonzero(self._autoreset)
+        for i in restarted:
+            first = world.reset(int(i), self._draw())
+            for key, column in out.items():
+                column[i] = first[key][0]
+        if restarted.size:
+            self._read_instructions()
+        terminations, truncations = _outcome(out["termination"])
+        rewards = out["tracked"].astype(np.float64)
+        rewards[restarted] = 0.0
+        terminations[restarted] = False
+        truncations[restarted] = False
+        self._autoreset = terminations | truncations
+        return self._obs(out), rewards, terminations, truncations, self._infos(out)
+
+    def _read_instructions(self) -> None:
+        specs = self.world.spec_jsons()
+        self._instructions = np.array([json.loads(s)["instruction"] for s in specs], dtype=object)
+
+    def _obs(self, out: dict[str, Any]) -> dict[str, np.ndarray]:
+        obs = {"state": out["state"], "target_pose": out["target_pose"]}
+        if self.images_on:
+            images = self.world.images()
+            assert images is not None, "the worlds render when images are on"
+            obs["images"] = images
+        return obs
+
+    def _infos(self, out: dict[str, Any]) -> dict[str, Any]:
+        infos = dict(out)
+        infos["instruction"] = self._instructions.copy()
+        # Gymnasium's vector infos pair every key with a mask of the worlds that report it:
+        # every world reports every field.
+        for key in list(infos):
+            infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
+        return infos
 
     def images(self, indices: Sequence[int] | None = None) -> np.ndarray | None:
         """The frame histories of the worlds at `indices` (default all).
@@ -247,33 +426,63 @@ class VecEnv:
         Returns:
             uint8 ``(K, 4, 224, 224, 3)``, or None without images.
         """
-        return self._world.images(None if indices is None else list(indices))
+        return self.world.images(None if indices is None else list(indices))
 
     def observation(self) -> dict[str, Any]:
-        """The latest outputs of all worlds, stacked."""
-        return self._world.observation()
-
-    def step(self, actions: Any) -> dict[str, Any]:
-        """Steps every running world; `actions` is float32 ``(N, 25, 4)``."""
-        return self._world.step(as_actions(actions, (self.num_envs,)))
+        """The latest step outputs of all worlds, stacked (the keys of ``infos``, no masks)."""
+        return self.world.observation()
 
     def expert_actions(self, mode: str = "expert") -> np.ndarray:
         """The expert's chunks for all worlds, ``(N, 25, 4)``."""
-        return self._world.expert_actions(mode)
+        return self.world.expert_actions(mode)
 
     def reset_at(self, index: int, spec: Spec | str) -> dict[str, Any]:
-        """Starts a new episode in world `index`."""
+        """Starts episode `spec` in world `index` now; returns its first output (a batch of 1).
+
+        Raises:
+            InvalidParameterError: `index` is not a world index.
+        """
         index = check_int("index", index, 0, self.num_envs - 1)
-        return self._world.reset(index, spec_to_json(spec))
+        out = self.world.reset(index, spec_to_json(spec))
+        self._autoreset[index] = False
+        self._read_instructions()
+        return out
 
     def results(self) -> list[dict[str, Any]]:
-        """Each world's episode result."""
-        return [json.loads(r) for r in self._world.results_json()]
+        """Each world's episode result (of the episode it runs or has just ended)."""
+        return [json.loads(r) for r in self.world.results_json()]
+
+    @property
+    def spec_dicts(self) -> list[Spec]:
+        """Each world's current episode spec."""
+        return [json.loads(s) for s in self.world.spec_jsons()]
 
     @property
     def done(self) -> np.ndarray:
-        """Which worlds have finished."""
-        return self._world.observation()["done"]
+        """Which worlds have finished their episode (and start a new one at the next step)."""
+        return self.world.observation()["done"]
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Drops the worlds."""
+        self._world = None
+
+
+ENV_ID = "uavtrack/Tracking-v0"
+
+
+def register_envs() -> None:
+    """Registers :data:`ENV_ID` with Gymnasium, once: ``gymnasium.make`` builds a
+    :class:`TrackingEnv`, ``gymnasium.make_vec`` a :class:`VecEnv` (its vector entry point).
+
+    Importing :mod:`uavtrack` calls this; a second call (a re-import) leaves the registry as
+    it is rather than re-registering, which Gymnasium would warn about.
+    """
+    if ENV_ID not in gym.registry:
+        gym.register(
+            ENV_ID,
+            entry_point="uavtrack.env:TrackingEnv",
+            vector_entry_point="uavtrack.env:VecEnv",
+        )
 
 
 def check_env(env: TrackingEnv, seed: int = 0) -> None:
