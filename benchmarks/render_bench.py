@@ -122,11 +122,10 @@ def closed_loop(images: bool, steps: int = 30, n: int = 16) -> float:
         tolerance=10_000,
     )[:n]
     vec = uavtrack.VecEnv(specs, threads=2, images=images)
+    vec.reset()
     t0 = time.perf_counter()
     for _ in range(steps):
-        vec.step(vec.expert_actions())
-        if images:
-            vec.images()
+        vec.step(vec.expert_actions())  # with images, the observation holds every world's frames
     return steps * n / (time.perf_counter() - t0)
 
 

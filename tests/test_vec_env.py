@@ -45,7 +45,9 @@ def test_batched_and_single_step_dicts_have_the_same_fields():
         chunks = vec.expert_actions()
         chunks[2] = turn
         # A finished VecWorld world holds its last output; a finished World raises instead.
-        outs = [w.observation() if w.done else w.step(c) for w, c in zip(singles, chunks, strict=True)]
+        outs = [
+            w.observation() if w.done else w.step(c) for w, c in zip(singles, chunks, strict=True)
+        ]
         pairs.append((vec.step(chunks), outs))
     saw_no_box = False
     for batched, outs in pairs:
@@ -57,7 +59,7 @@ def test_batched_and_single_step_dicts_have_the_same_fields():
         saw_no_box |= any(o["bbox"] is None for o in outs)
     assert saw_no_box, "no step without a box: the NaN rows went untested"
     dtypes = {k: v.dtype for k, v in pairs[-1][0].items()}
-    assert dtypes["tracked"] == bool and dtypes["collision"] == object
+    assert dtypes["tracked"] == np.dtype(bool) and dtypes["collision"] == np.dtype(object)
     assert dtypes["uav_pose"] == np.float32 and pairs[-1][0]["bbox"].shape == (3, 4)
     assert dtypes["consecutive_misses"] == np.uint32
     assert pairs[-1][0]["pixel_visible_fraction"].dtype == np.float32

@@ -76,8 +76,14 @@ class World:
     def step(self, actions: _F32) -> dict[str, Any]:
         """Executes a [25, 4] chunk and returns the step's dict.
 
-        ``bbox`` is the target's projected box in native pixels, ``bbox_policy`` the same in
-        policy-frame pixels (None where it does not project).
+        Keys: ``step``, ``state``, ``target_pose``, ``tracked``, ``valid_control``, ``in_fov``,
+        ``visible_fraction``, ``fov_fraction``, ``distance``, ``in_range``,
+        ``consecutive_misses``, ``termination``, ``done``, ``collision`` (None or the kind),
+        ``uav_pose``, ``target_world_pose``, ``bbox``, ``bbox_policy``,
+        ``pixel_visible_fraction`` (None without images). ``bbox`` is the target's projected
+        box in native pixels, ``bbox_policy`` the same in policy-frame pixels, each an
+        ``(x0, y0, x1, y1)`` tuple or None where it does not project. Poses and ``state`` are
+        float32 [4] arrays.
         """
     def expert_action(self, mode: str = "expert") -> _F32: ...
     def images(self) -> _U8 | None: ...
@@ -110,10 +116,20 @@ class VecWorld:
     ) -> VecWorld: ...
     def __len__(self) -> int: ...
     def images(self, indices: list[int] | None = None) -> npt.NDArray[np.uint8] | None: ...
-    def step(self, actions: _F32) -> dict[str, Any]: ...
+    def step(self, actions: _F32) -> dict[str, Any]:
+        """Steps every running world with its chunk ([N, 25, 4]); finished worlds hold.
+
+        The dict has the keys of :meth:`World.step`, each value the N worlds' values stacked
+        along a leading axis: bool, uint32 and float32 [N] arrays, float32 [N, 4] for poses,
+        ``state`` and the boxes (a row of NaN where a world has no box),
+        ``pixel_visible_fraction`` float32 [N] (NaN without images), and object arrays of str
+        for ``termination`` and of str or None for ``collision``.
+        """
     def expert_actions(self, mode: str = "expert") -> _F32: ...
-    def reset(self, index: int, spec_json: str) -> dict[str, Any]: ...
-    def observation(self) -> dict[str, Any]: ...
+    def reset(self, index: int, spec_json: str) -> dict[str, Any]:
+        """Starts a new episode in world `index`; its first output as a batch of one."""
+    def observation(self) -> dict[str, Any]:
+        """The latest outputs of all worlds, as :meth:`step` returns them."""
     def result_json(self, index: int) -> str: ...
     def results_json(self) -> list[str]: ...
     def spec_jsons(self) -> list[str]: ...

@@ -471,11 +471,12 @@ ENV_ID = "uavtrack/Tracking-v0"
 
 
 def register_envs() -> None:
-    """Registers :data:`ENV_ID` with Gymnasium, once: ``gymnasium.make`` builds a
-    :class:`TrackingEnv`, ``gymnasium.make_vec`` a :class:`VecEnv` (its vector entry point).
+    """Registers :data:`ENV_ID` with Gymnasium, once.
 
-    Importing :mod:`uavtrack` calls this; a second call (a re-import) leaves the registry as
-    it is rather than re-registering, which Gymnasium would warn about.
+    ``gymnasium.make`` builds a :class:`TrackingEnv`, ``gymnasium.make_vec`` a :class:`VecEnv`
+    (its vector entry point). Importing :mod:`uavtrack` calls this; a second call (a
+    re-import) leaves the registry as it is rather than re-registering, which Gymnasium would
+    warn about.
     """
     if ENV_ID not in gym.registry:
         gym.register(
