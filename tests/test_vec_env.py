@@ -125,10 +125,11 @@ def test_matches_gymnasium_sync_vector_env():
         want = ref.step(ref_actions)
         # NEXT_STEP: a world that ended at the last step restarts now, reward 0, flags down.
         just = np.asarray(got[4]["step"]) == 0
-        np.testing.assert_array_equal(just, np.asarray(want[4]["step"]) == 0)
+        np.testing.assert_array_equal(just[same], np.asarray(want[4]["step"])[same] == 0)
+        just &= same  # the first restart of each world, where both restart together
         same &= ~just
         for g, w in zip(got[1:4], want[1:4], strict=True):
-            np.testing.assert_array_equal(g, w)
+            np.testing.assert_array_equal(g[same | just], w[same | just])
         assert set(got[4]) == set(want[4])
         for key in ("state", "target_pose"):
             np.testing.assert_array_equal(got[0][key][same], want[0][key][same])
