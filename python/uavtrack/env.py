@@ -16,7 +16,12 @@ from gymnasium import spaces
 
 from . import _core
 from .checks import THREADS_MAX, check_bool, check_int, check_names
-from .errors import EpisodeNotRunningError, InvalidActionError, InvalidParameterError
+from .errors import (
+    EpisodeNotRunningError,
+    InvalidActionError,
+    InvalidParameterError,
+    SamplingError,
+)
 from .protocol import (
     CHUNK_LEN,
     HISTORY_FRAMES,
@@ -313,8 +318,12 @@ class VecEnv(gym.vector.VectorEnv):
         self.towns = check_names("towns", towns, ALL_TOWNS)
         self.target_types = check_names("target_types", target_types, TARGET_TYPES)
         self.distances = check_names("distances", distances, DISTANCES)
-        # One draw now, so that bad spec options fail here rather than at some autoreset.
-        sample_spec(self.towns[0], 0, self.target_types[0], self.distances[0], **spec_options)
+        # One draw now, so that bad spec options fail here rather than at some autoreset; a
+        # phrase that this one episode happens not to offer is no error of the options.
+        try:
+            sample_spec(self.towns[0], 0, self.target_types[0], self.distances[0], **spec_options)
+        except SamplingError:
+            pass
         self.spec_options = spec_options
         self.single_action_space = action_space()
         self.single_observation_space = observation_space(self.images_on)
