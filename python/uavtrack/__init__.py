@@ -10,7 +10,7 @@ from __future__ import annotations
 from . import errors
 from ._core import Town, camera_model, project_points, relative_pose
 from ._core import __version__ as __version__
-from .env import TrackingEnv, VecEnv, check_env
+from .env import ENV_ID, TrackingEnv, VecEnv, check_env, register_envs
 from .harness import evaluate
 from .onnx_policy import OnnxPolicy
 from .policy import BuiltinPolicy, Policy, PolicyBatch, PolicyInputs, load_policy
@@ -32,10 +32,14 @@ from .suites import SUITES, Episode, build_suite
 
 Env = TrackingEnv
 
+# gymnasium.make / make_vec("uavtrack/Tracking-v0"); a re-import leaves the registry as it is.
+register_envs()
+
 __all__ = [
     "ALL_TOWNS",
     "BUILTIN_POLICIES",
     "DISTANCES",
+    "ENV_ID",
     "BuiltinPolicy",
     "Env",
     "Episode",
