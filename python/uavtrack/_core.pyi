@@ -33,6 +33,8 @@ __all__ = [
     "protocol_constants",
     "build_suite",
     "standard_cells",
+    "collection_specs",
+    "record_expert_episodes",
 ]
 
 __version__: str
@@ -142,6 +144,21 @@ def build_suite(
     keep_cells: list[int] | None = None,
     threads: int = 0,
 ) -> str: ...
+def collection_specs(
+    towns: list[str],
+    seed: int,
+    start: int,
+    count: int,
+    protocol_json: str,
+    threads: int = 0,
+) -> str:
+    """Collection episodes ``start .. start + count`` as JSON ({key, town, cell, index, spec})."""
+
+def record_expert_episodes(
+    spec_jsons: list[str], modes: list[str], threads: int = 0, ticks_per_step: int = 5
+) -> list[dict[str, Any]]:
+    """Expert episodes recorded step by step: frames, state, action, plan, poses, tracked."""
+
 def validate_spec(spec_json: str) -> str: ...
 def seen_instructions() -> str: ...
 def run_builtin(

@@ -77,6 +77,18 @@ pub struct Expert {
     rng: Rng,
 }
 
+/// What one rollout of a plan reads: the scene, the actors near the UAV, the target, the
+/// UAV's pose and the episode.
+#[derive(Clone, Copy)]
+struct Rollout<'a> {
+    town: &'a Town,
+    near: &'a [&'a Actor],
+    target: &'a Actor,
+    uav: &'a Pose4,
+    spec: &'a EpisodeSpec,
+    config: &'a WorldConfig,
+}
+
 impl Expert {
     pub fn new(seed: u64, heading: f32) -> Self {
         Self {
@@ -88,6 +100,8 @@ impl Expert {
         }
     }
 
+    /// The chunk to execute for the current state (quantised to the human step sizes in
+    /// [`ExpertMode::Expert`] mode).
     #[allow(clippy::too_many_arguments)]
     pub fn plan(
         &mut self,
@@ -100,11 +114,68 @@ impl Expert {
         spec: &EpisodeSpec,
         config: &WorldConfig,
     ) -> Chunk {
-        let dt = config.dt();
-        let limits = &config.limits;
+        let near = self.prepare(town, actors, target, uav, visible_fraction, spec, config);
+        let ctx = Rollout {
+            town,
+            near: &near,
+            target: &actors[target],
+            uav,
+            spec,
+            config,
+        };
+        self.rollout(mode, true, &ctx)
+    }
+
+    /// The chunk to execute and the expert's continuous plan beside it: in
+    /// [`ExpertMode::Expert`] mode the same controller from the same state without the
+    /// quantiser (the executed chunk is unchanged, bit for bit, and the plan leaves the
+    /// expert's state alone); in [`ExpertMode::Perturbed`] mode the executed chunk is already
+    /// continuous and the plan is a copy of it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn plan_with_continuous(
+        &mut self,
+        mode: ExpertMode,
+        town: &Town,
+        actors: &[Actor],
+        target: usize,
+        uav: &Pose4,
+        visible_fraction: f32,
+        spec: &EpisodeSpec,
+        config: &WorldConfig,
+    ) -> (Chunk, Chunk) {
+        let near = self.prepare(town, actors, target, uav, visible_fraction, spec, config);
+        let ctx = Rollout {
+            town,
+            near: &near,
+            target: &actors[target],
+            uav,
+            spec,
+            config,
+        };
+        let executed = self.rollout(mode, true, &ctx);
+        let continuous = match mode {
+            ExpertMode::Expert => self.rollout(mode, false, &ctx),
+            ExpertMode::Perturbed => executed,
+        };
+        (executed, continuous)
+    }
+
+    /// Updates the viewpoint shift and the smoothed heading for this observation; returns the
+    /// actors near enough to matter.
+    #[allow(clippy::too_many_arguments)]
+    fn prepare<'a>(
+        &mut self,
+        town: &Town,
+        actors: &'a [Actor],
+        target: usize,
+        uav: &Pose4,
+        visible_fraction: f32,
+        spec: &EpisodeSpec,
+        config: &WorldConfig,
+    ) -> Vec<&'a Actor> {
         let t = &actors[target];
         if visible_fraction < 0.5 {
-            if let Some(shift) = self.find_viewpoint(town, actors, target, spec, limits) {
+            if let Some(shift) = self.find_viewpoint(town, actors, target, spec, &config.limits) {
                 self.shift = shift;
             }
         } else {
@@ -112,13 +183,29 @@ impl Expert {
         }
         // A smoothed heading: the anchor swings round with the target, but not with every wobble.
         self.heading = wrap_angle(self.heading + 0.35 * wrap_angle(t.pose.yaw - self.heading));
-        let near: Vec<&Actor> = actors
+        actors
             .iter()
             .filter(|a| {
                 (a.pose.position() - uav.position()).length()
                     < 30.0 + a.velocity.length() * ACTOR_LOOKAHEAD
             })
-            .collect();
+            .collect()
+    }
+
+    /// The 25-tick chunk from the current state. `quantised` applies the quantiser of
+    /// [`ExpertMode::Expert`] and commits its residual; without it the rollout is the
+    /// continuous plan and changes nothing of the expert's state (in Expert mode).
+    fn rollout(&mut self, mode: ExpertMode, quantised: bool, ctx: &Rollout<'_>) -> Chunk {
+        let Rollout {
+            town,
+            near,
+            target: t,
+            uav,
+            spec,
+            config,
+        } = *ctx;
+        let dt = config.dt();
+        let limits = &config.limits;
         let q = quantum(spec.target_type);
         let mut chunk = [[0.0f32; 4]; CHUNK_LEN];
         let mut p = *uav;
@@ -137,7 +224,7 @@ impl Expert {
             };
             let mut step = (anchor - prev_anchor) + (prev_anchor - p.position()) * regression;
             prev_anchor = anchor;
-            let (repulsion, near_obstacle) = apf(town, &near, p.position(), time, limits.radius);
+            let (repulsion, near_obstacle) = apf(town, near, p.position(), time, limits.radius);
             if mode == ExpertMode::Perturbed && i < config.ticks_per_step && !near_obstacle {
                 for k in 0..4 {
                     self.noise[k] = 0.85 * self.noise[k]
@@ -154,11 +241,11 @@ impl Expert {
             let face = (centre.y - next.y).atan2(centre.x - next.x);
             let mut d =
                 limits.clamp_step([step.x, step.y, step.z, wrap_angle(face - p.yaw) + noise[3]]);
-            if mode == ExpertMode::Expert {
+            if mode == ExpertMode::Expert && quantised {
                 d = quantise(d, &mut residual, q, limits);
             }
             let floor = limits.min_altitude.max(traffic_floor(
-                &near,
+                near,
                 p.position() + Vec3::new(d[0], d[1], 0.0),
                 time,
                 limits.radius,
@@ -174,7 +261,7 @@ impl Expert {
                 wrap_angle(p.yaw + d[3]),
             );
             *out = uav.relative(&p);
-            if i + 1 == config.ticks_per_step {
+            if quantised && i + 1 == config.ticks_per_step {
                 self.residual = residual;
             }
         }

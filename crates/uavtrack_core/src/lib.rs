@@ -12,6 +12,7 @@ pub mod instructions;
 pub mod intervals;
 pub mod measures;
 pub mod protocol;
+pub mod recording;
 pub mod render;
 pub mod rng;
 pub mod runner;

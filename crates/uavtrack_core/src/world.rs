@@ -485,6 +485,31 @@ impl World {
         )
     }
 
+    /// The expert's chunk to execute and its continuous plan beside it (see
+    /// [`Expert::plan_with_continuous`]); the chunk is the one [`World::expert_chunk`] gives.
+    pub fn expert_chunk_and_plan(&mut self, mode: ExpertMode) -> (Chunk, Chunk) {
+        let t = self.spec.target;
+        let seen = self.last.visibility.visible_fraction;
+        self.expert.plan_with_continuous(
+            mode,
+            &self.town,
+            &self.actors.list,
+            t,
+            &self.uav.pose,
+            seen,
+            &self.spec,
+            &self.config,
+        )
+    }
+
+    /// The newest frame of the policy's history (frame t, as the harness feeds it), uint8
+    /// HWC, when images are on.
+    pub fn current_frame(&self) -> Option<&[u8]> {
+        let s = self.config.camera.policy_size as usize;
+        let len = s * s * 3;
+        self.images().map(|f| &f[f.len() - len..])
+    }
+
     pub fn result(&self) -> EpisodeResult {
         EpisodeResult {
             town: self.spec.town.clone(),

@@ -1,6 +1,7 @@
 //! Python bindings of uavtrack's core: thin wrappers that convert, release the GIL and map
 //! errors. All logic lives in `uavtrack_core`.
 
+mod collect;
 mod convert;
 mod episodes;
 mod errors;
@@ -37,5 +38,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(protocol::protocol_constants, m)?)?;
     m.add_function(wrap_pyfunction!(suite::build_suite, m)?)?;
     m.add_function(wrap_pyfunction!(suite::standard_cells, m)?)?;
+    collect::register(m)?;
     Ok(())
 }

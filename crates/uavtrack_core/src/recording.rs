@@ -1,0 +1,247 @@
+//! Dataset collection: which episodes a collection holds, and one episode of a built-in expert
+//! recorded step by step (frame, state, chunks, target pose, UAV pose, tracked flag).
+//!
+//! A collection is an endless, deterministic sequence of episodes. Episode `k` is the slot of
+//! the core's suite grid (see [`crate::suite`]) under the suite name [`COLLECT_SUITE`], a name
+//! no evaluation suite uses, so that its spec seed is a hash no suite episode shares: cell
+//! `k mod 6` of the six standard cells, that cell's episode `k div 6`, spread round-robin over
+//! the collection's towns exactly as a suite spreads it. Episode `k` therefore depends only on
+//! (seed, k, towns, protocol), whatever the collection's size; a resumed collection and an
+//! uninterrupted one hold the same episodes.
+//!
+//! Row `t` of a recording is what the policy saw at observation `t` (the current policy frame,
+//! `S_t`, `P_t`, the UAV pose, whether that observation was tracked) and the chunk the expert
+//! chose from it; the last observation, after the episode ended, has no chunk and no row.
+
+use crate::episode::EpisodeSpec;
+use crate::error::Result;
+use crate::expert::ExpertMode;
+use crate::protocol::{Protocol, CHUNK_LEN};
+use crate::runner::pool;
+use crate::scoring::EpisodeResult;
+use crate::suite::{Cell, Slot, SuiteEpisode, SuiteGrid};
+use crate::world::{World, WorldConfig};
+use rayon::prelude::*;
+
+/// The suite name of collection seeds (distinct from `seen`, `unseen` and `zero-shot`).
+pub const COLLECT_SUITE: &str = "collect";
+
+/// Episode `k`'s place in a collection over `towns` (not empty).
+pub fn collection_slot(k: u64, towns: &[String]) -> Slot {
+    let cells = Cell::standard();
+    let n_cells = cells.len() as u64;
+    let cell = (k % n_cells) as usize;
+    let j = k / n_cells;
+    let n = towns.len() as u64;
+    let town = &towns[((cell as u64 + j) % n) as usize];
+    let index = (j / n) as u32;
+    Slot {
+        key: format!("{COLLECT_SUITE}/{town}/{}/{index:04}", cells[cell].label),
+        town: town.clone(),
+        cell,
+        index,
+    }
+}
+
+/// The specs of collection episodes `start .. start + count`, sampled in parallel, in order.
+pub fn collection_specs(
+    towns: &[String],
+    seed: u64,
+    start: u64,
+    count: usize,
+    protocol: &Protocol,
+    threads: usize,
+) -> Result<Vec<SuiteEpisode>> {
+    let grid = SuiteGrid {
+        suite: COLLECT_SUITE.into(),
+        towns: towns.to_vec(),
+        cells: Cell::standard(),
+        episodes_per_cell: 1,
+        seed,
+        protocol: protocol.clone(),
+    };
+    grid.validate()?;
+    let slots: Vec<Slot> = (start..start + count as u64)
+        .map(|k| collection_slot(k, towns))
+        .collect();
+    pool(threads)?.install(|| {
+        slots
+            .into_par_iter()
+            .map(|slot| {
+                let spec = grid.sample(&slot)?;
+                Ok(SuiteEpisode { slot, spec })
+            })
+            .collect()
+    })
+}
+
+/// One recorded episode: `steps` rows, each array row-major.
+#[derive(Clone, Debug)]
+pub struct Recording {
+    pub spec: EpisodeSpec,
+    pub mode: ExpertMode,
+    /// The current policy frame of each row, uint8 `[steps, 224, 224, 3]`.
+    pub frames: Vec<u8>,
+    /// `S_t`, `[steps, 4]`.
+    pub state: Vec<f32>,
+    /// The executed chunk (what was passed to [`World::step`]), `[steps, 25, 4]`.
+    pub action: Vec<f32>,
+    /// The expert's continuous plan before quantisation, `[steps, 25, 4]` (equal to `action`
+    /// for the perturbed expert).
+    pub plan: Vec<f32>,
+    /// `P_t`, the target in the UAV body frame, `[steps, 4]`.
+    pub target_pose: Vec<f32>,
+    /// The UAV's absolute pose (x, y, z, yaw), `[steps, 4]`.
+    pub uav_pose: Vec<f32>,
+    /// Whether observation `t` was tracked (row 0: the start preview).
+    pub tracked: Vec<bool>,
+    pub result: EpisodeResult,
+}
+
+impl Recording {
+    /// The number of rows.
+    pub fn steps(&self) -> usize {
+        self.tracked.len()
+    }
+}
+
+/// Runs one episode with the built-in expert `mode` and records every step. The world renders
+/// its policy feed exactly as the harness's worlds do (`config.images` is forced on).
+pub fn record_episode(
+    spec: &EpisodeSpec,
+    mode: ExpertMode,
+    config: &WorldConfig,
+) -> Result<Recording> {
+    let config = WorldConfig {
+        images: true,
+        ..*config
+    };
+    let mut world = World::new(spec.clone(), config)?;
+    let horizon = spec.protocol.horizon as usize;
+    let s = config.camera.policy_size as usize;
+    let frame_len = s * s * 3;
+    let mut rec = Recording {
+        spec: spec.clone(),
+        mode,
+        frames: Vec::with_capacity(horizon * frame_len),
+        state: Vec::with_capacity(horizon * 4),
+        action: Vec::with_capacity(horizon * CHUNK_LEN * 4),
+        plan: Vec::with_capacity(horizon * CHUNK_LEN * 4),
+        target_pose: Vec::with_capacity(horizon * 4),
+        uav_pose: Vec::with_capacity(horizon * 4),
+        tracked: Vec::with_capacity(horizon),
+        result: world.result(),
+    };
+    while !world.done() {
+        let obs = *world.last();
+        if let Some(frame) = world.current_frame() {
+            rec.frames.extend_from_slice(frame);
+        }
+        rec.state.extend_from_slice(&obs.state);
+        rec.target_pose.extend_from_slice(&obs.target_pose);
+        rec.uav_pose
+            .extend_from_slice(&[obs.uav.x, obs.uav.y, obs.uav.z, obs.uav.yaw]);
+        rec.tracked.push(obs.score.tracked);
+        let (chunk, plan) = world.expert_chunk_and_plan(mode);
+        rec.action.extend(chunk.iter().flatten());
+        rec.plan.extend(plan.iter().flatten());
+        world.step(&chunk)?;
+    }
+    rec.result = world.result();
+    Ok(rec)
+}
+
+/// Records many episodes in parallel on `threads` threads (0 = all cores); recordings come
+/// back in the order of `episodes` and are the same for any thread count.
+pub fn record_episodes(
+    episodes: &[(EpisodeSpec, ExpertMode)],
+    config: &WorldConfig,
+    threads: usize,
+) -> Result<Vec<Recording>> {
+    pool(threads)?.install(|| {
+        episodes
+            .par_iter()
+            .map(|(spec, mode)| record_episode(spec, *mode, config))
+            .collect()
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::actors::TargetType;
+    use crate::runner::{run_episode, BuiltinPolicy};
+    use crate::scoring::DistanceCategory;
+    use crate::town::SEEN_TOWNS;
+
+    fn seen() -> Vec<String> {
+        SEEN_TOWNS.iter().map(|t| t.to_string()).collect()
+    }
+
+    fn short() -> Protocol {
+        Protocol {
+            horizon: 12,
+            ..Protocol::default()
+        }
+    }
+
+    #[test]
+    fn slots_cycle_cells_then_towns() {
+        let towns = seen();
+        let keys: Vec<String> = (0..8).map(|k| collection_slot(k, &towns).key).collect();
+        assert_eq!(keys[0], "collect/Town02/vehicle/close/0000");
+        assert_eq!(keys[1], "collect/Town05/vehicle/suitable/0000");
+        assert_eq!(keys[6], "collect/Town05/vehicle/close/0000");
+        // Cell 0's episodes visit every town before any repeats.
+        let first: Vec<String> = (0..5)
+            .map(|j| collection_slot(6 * j, &towns).town)
+            .collect();
+        assert_eq!(first, towns);
+        assert_eq!(collection_slot(30, &towns).index, 1);
+    }
+
+    #[test]
+    fn specs_depend_on_the_episode_number_only() {
+        let towns = seen();
+        let all = collection_specs(&towns, 7, 0, 8, &short(), 0).unwrap();
+        let tail = collection_specs(&towns, 7, 5, 3, &short(), 1).unwrap();
+        assert_eq!(&all[5..], &tail[..]);
+        let other = collection_specs(&towns, 8, 0, 8, &short(), 0).unwrap();
+        assert_ne!(all[0].spec.seed, other[0].spec.seed);
+    }
+
+    #[test]
+    fn a_recording_replays_the_builtin_policy() {
+        let spec = EpisodeSpec::sample_for(
+            "Town05",
+            3,
+            TargetType::Vehicle,
+            DistanceCategory::Close,
+            &short(),
+            None,
+        )
+        .unwrap();
+        let config = WorldConfig::default();
+        for (mode, policy) in [
+            (ExpertMode::Expert, BuiltinPolicy::Expert),
+            (ExpertMode::Perturbed, BuiltinPolicy::Perturbed),
+        ] {
+            let rec = record_episode(&spec, mode, &config).unwrap();
+            let n = rec.steps();
+            assert_eq!(n as u32, rec.result.steps);
+            assert_eq!(rec.frames.len(), n * 224 * 224 * 3);
+            assert_eq!(rec.action.len(), n * CHUNK_LEN * 4);
+            assert_eq!(rec.plan.len(), rec.action.len());
+            // Recording changes nothing of the episode: the same result as the plain run.
+            assert_eq!(rec.result, run_episode(&spec, policy, &config).unwrap());
+            let again = record_episodes(&[(spec.clone(), mode)], &config, 2).unwrap();
+            assert_eq!(again[0].frames, rec.frames);
+            assert_eq!(again[0].action, rec.action);
+            if mode == ExpertMode::Perturbed {
+                assert_eq!(rec.plan, rec.action);
+            } else {
+                assert_ne!(rec.plan, rec.action, "the quantised chunk equals the plan");
+            }
+        }
+    }
+}
