@@ -99,12 +99,28 @@ class ProtocolMismatchError(UavTrackError, ValueError):
     """Runs of different protocols mixed: a resume under another protocol, or a report."""
 
 
+class DatasetExistsError(RunExistsError):
+    """A dataset folder that is not empty, given without ``--resume`` or ``--overwrite``."""
+
+
+class DatasetMismatchError(UavTrackError, ValueError):
+    """A ``--resume`` whose arguments (seed, towns, mix, formats, ...) differ from the dataset's."""
+
+
+class DatasetWriteError(UavTrackError, RuntimeError):
+    """A dataset file that could not be written (a full disk, a vanished folder); the episode
+    being written was removed and the committed ones are kept."""
+
+
 class InternalError(UavTrackError, RuntimeError):
     """A bug inside uavtrack's core, caught before it could crash Python."""
 
 
 __all__ = [
     "DamagedRunError",
+    "DatasetExistsError",
+    "DatasetMismatchError",
+    "DatasetWriteError",
     "DamagedRunWarning",
     "EpisodeNotRunningError",
     "InternalError",

@@ -1,0 +1,44 @@
+"""Training datasets: expert episodes collected into LeRobot v2.1 (docs/DATASETS.md).
+
+``uavtrack collect --out DIR`` (or :func:`collect`) records episodes of the built-in experts
+in the Rust core and writes them through one :class:`EpisodeWriter` per format; every
+collected episode can be replayed from its spec bit for bit (:func:`replay`).
+"""
+
+from __future__ import annotations
+
+from .collect import (
+    COLLECT_META,
+    DEFAULT_MIX,
+    FORMATS,
+    WRITERS,
+    CollectConfig,
+    collect,
+    episode_source,
+    make_config,
+    parse_mix,
+    plan_episodes,
+    replay,
+)
+from .episode import SOURCES, EpisodeWriter, RecordedEpisode, Staged, record_episodes
+from .lerobot import LeRobotWriter
+
+__all__ = [
+    "COLLECT_META",
+    "DEFAULT_MIX",
+    "FORMATS",
+    "SOURCES",
+    "WRITERS",
+    "CollectConfig",
+    "EpisodeWriter",
+    "LeRobotWriter",
+    "RecordedEpisode",
+    "Staged",
+    "collect",
+    "episode_source",
+    "make_config",
+    "parse_mix",
+    "plan_episodes",
+    "record_episodes",
+    "replay",
+]

@@ -1,0 +1,172 @@
+"""One recorded episode and the interface every dataset writer implements.
+
+A collection records episodes in the Rust core (:func:`record_episodes`) and hands each one,
+in episode order, to every writer of the collection's formats. A writer turns an episode into
+its files in two phases, so that the heavy work (video encoding, compression) runs on worker
+threads while the next episodes are recorded, and the dataset only ever grows by whole
+episodes:
+
+* :meth:`EpisodeWriter.stage` is called in episode order on the main thread. It does the
+  cheap bookkeeping that depends on the order (task indices, say) and returns a job.
+* The job runs on a worker thread and writes the episode's files under temporary names that
+  no reader picks up; it returns a :class:`Staged` handle.
+* :meth:`EpisodeWriter.commit` is called in episode order on the main thread: it renames the
+  files into place and records the episode in the metadata, the metadata file that marks the
+  commit last. :meth:`EpisodeWriter.discard` removes a staged episode that is not committed.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, TypeVar
+
+import numpy as np
+
+from .. import _core
+from ..protocol import TICKS_PER_STEP
+
+SOURCES: tuple[str, ...] = ("expert", "perturbed")
+
+
+@dataclass
+class RecordedEpisode:
+    """One expert episode, row `t` being observation `t` and the chunk chosen from it.
+
+    Attributes:
+        episode_index: The episode's number in the collection (0-based, contiguous).
+        frame_offset: The global index of its first row (the frames of all earlier episodes).
+        key: The collection slot (``collect/Town05/vehicle/close/0003``).
+        source: ``"expert"`` (quantised to the human step sizes) or ``"perturbed"``.
+        spec: The episode spec; replaying it with `source` gives these rows bit for bit.
+        result: The core's episode result (success, termination, steps, measures...).
+        frames: uint8 [T, 224, 224, 3], the current policy frame, letterboxed as the harness
+            feeds it (the newest of the 4 history frames).
+        state: float32 [T, 4], ``S_t`` (vx, vy, vz in m/s, yaw rate in rad/s, body frame).
+        action: float32 [T, 25, 4], the executed chunk (dx, dy, dz in m, dyaw in rad from the
+            pose at t, egocentric), as the policy contract's ``actions``.
+        plan: float32 [T, 25, 4], the expert's continuous plan before quantisation (equal to
+            `action` for ``perturbed``).
+        target_pose: float32 [T, 4], ``P_t`` (the target in the UAV body frame).
+        uav_pose: float32 [T, 4], the UAV's absolute pose (x, y, z in m, yaw in rad).
+        tracked: bool [T], whether observation `t` was tracked (row 0: the start preview).
+    """
+
+    episode_index: int
+    frame_offset: int
+    key: str
+    source: str
+    spec: dict[str, Any]
+    result: dict[str, Any]
+    frames: np.ndarray
+    state: np.ndarray
+    action: np.ndarray
+    plan: np.ndarray
+    target_pose: np.ndarray
+    uav_pose: np.ndarray
+    tracked: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def length(self) -> int:
+        """The number of rows (5 Hz frames)."""
+        return int(self.tracked.shape[0])
+
+    @property
+    def instruction(self) -> str:
+        """The instruction the policy is given (the task)."""
+        return str(self.spec["instruction"])
+
+    def summary(self) -> dict[str, Any]:
+        """The per-episode facts every format records beside the frames."""
+        r = self.result
+        return {
+            "key": self.key,
+            "source": self.source,
+            "town": self.spec["town"],
+            "target_type": self.spec["target_type"],
+            "distance": self.spec["distance"],
+            "instruction": self.instruction,
+            "success": bool(r["success"]),
+            "termination": r["termination"],
+            "steps": int(r["steps"]),
+            "tracked_steps": int(r["tracked_steps"]),
+            "collision": bool(r["collision"]),
+            "spec": self.spec,
+        }
+
+
+def record_episodes(
+    specs: Sequence[dict[str, Any]], sources: Sequence[str], threads: int = 0
+) -> list[dict[str, Any]]:
+    """Runs and records episodes with the built-in expert in parallel (GIL released).
+
+    Args:
+        specs: Episode specs.
+        sources: ``"expert"`` or ``"perturbed"`` per spec.
+        threads: Worker threads of the core's pool (0 = all cores).
+
+    Returns:
+        One dict per episode, in order: the arrays of :class:`RecordedEpisode` (``frames``,
+        ``state``, ``action``, ``plan``, ``target_pose``, ``uav_pose``, ``tracked``), ``spec``
+        and ``result``.
+    """
+    raw = _core.record_expert_episodes(
+        [json.dumps(s) for s in specs], list(sources), threads, TICKS_PER_STEP
+    )
+    out = []
+    for d in raw:
+        d["spec"] = json.loads(d.pop("spec_json"))
+        d["result"] = json.loads(d.pop("result_json"))
+        out.append(d)
+    return out
+
+
+class Staged(Protocol):
+    """A staged episode: its files written under temporary names, not yet committed."""
+
+    episode_index: int
+
+
+S = TypeVar("S", bound=Staged)
+
+
+class EpisodeWriter(Protocol[S]):
+    """The per-episode interface of a dataset format (LeRobot v2.1, HDF5, ...).
+
+    A writer is opened on a dataset folder, told how many episodes the collection has
+    committed (it drops anything of its own beyond them, left by a kill), then fed every
+    further episode in order. See the module docstring for the threading rules.
+    """
+
+    name: str
+
+    def open(self, root: Path, committed: int) -> list[dict[str, Any]]:
+        """Prepares `root` for writing; keeps the first `committed` episodes, drops the rest.
+
+        Returns:
+            The committed episodes' facts in order (:meth:`RecordedEpisode.summary` with
+            ``length``), for the dataset card and the global frame index.
+        """
+
+    def committed(self, root: Path) -> int:
+        """How many episodes this format has committed in `root` (0 for none)."""
+
+    def stage(self, episode: RecordedEpisode) -> Callable[[], S]:
+        """In order, main thread: bookkeeping; returns the job that writes temporary files."""
+
+    def commit(self, staged: S) -> None:
+        """In order, main thread: moves the files into place and records the episode."""
+
+    def discard(self, staged: S) -> None:
+        """Removes a staged episode's temporary files."""
+
+    def close(self) -> None:
+        """Finishes the metadata (called once, after the last commit or on an error)."""
+
+
+def tmp_dir(root: Path) -> Path:
+    """The folder of a dataset's temporary files (hidden, outside every data folder)."""
+    return root / ".tmp"
