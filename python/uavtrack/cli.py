@@ -19,6 +19,9 @@ from .specs import DISTANCES, TARGET_TYPES, resolve_towns
 from .suites import SUITES
 from .tables import overall_table
 
+# The dataset formats of `uavtrack collect` (uavtrack.data.FORMATS, without importing it).
+DATASET_FORMATS: tuple[str, ...] = ("lerobot",)
+
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 
@@ -136,6 +139,36 @@ def cmd_run_expert(args: argparse.Namespace) -> int:
     if out:
         (out / "summary.json").write_text(json.dumps(report, indent=2))
         print(f"\nwrote {out / 'summary.json'}")
+    return EXIT_OK
+
+
+def cmd_collect(args: argparse.Namespace) -> int:
+    """Collects expert episodes into a training dataset (docs/DATASETS.md)."""
+    import shlex
+
+    from .data import collect
+
+    result = collect(
+        args.out,
+        towns=args.towns,
+        episodes=args.episodes,
+        frames=args.frames,
+        mix=args.mix,
+        seed=args.seed,
+        formats=args.format,
+        allow_unseen=args.allow_unseen,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        workers=args.workers or None,
+        progress=not args.no_progress,
+        protocol=_protocol(args),
+        command=shlex.join(["uavtrack", *getattr(args, "argv", [])]),
+    )
+    print(
+        f"{result['out']}: {result['episodes']} episodes, {result['frames']} frames "
+        f"({result['new_frames']} new in {result['seconds']:.1f} s, "
+        f"{result['frames_per_s']:,.0f} frames/s)"
+    )
     return EXIT_OK
 
 
@@ -386,6 +419,34 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--json", action="store_true", help="as JSON")
     pr.set_defaults(func=cmd_prompts)
 
+    c = sub.add_parser("collect", help="collect expert episodes into a LeRobot v2.1 dataset")
+    c.add_argument("--out", required=True, help="the dataset folder")
+    c.add_argument(
+        "--towns",
+        default="seen",
+        help="comma list of towns or seen (default); unseen needs --allow-unseen",
+    )
+    c.add_argument("--allow-unseen", action="store_true", help="allow the unseen (test) towns")
+    size = c.add_mutually_exclusive_group(required=True)
+    size.add_argument("--episodes", type=int, help="collect N episodes")
+    size.add_argument("--frames", type=int, help="collect episodes until N frames")
+    c.add_argument(
+        "--mix", default="expert=0.22,perturbed=0.78", help="fraction of episodes per expert"
+    )
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument(
+        "--format",
+        default="lerobot",
+        type=lambda s: ",".join(_split(s, DATASET_FORMATS, "format")),
+        help=f"comma list of {', '.join(DATASET_FORMATS)}",
+    )
+    c.add_argument("--workers", type=int, default=0, help="threads (0 = all cores)")
+    c.add_argument("--resume", action="store_true", help="continue a collection in --out")
+    c.add_argument("--overwrite", action="store_true", help="replace the collection in --out")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _protocol_args(c)
+    c.set_defaults(func=cmd_collect)
+
     t = sub.add_parser("towns", help="list the towns")
     t.set_defaults(func=cmd_towns)
     return p
@@ -412,6 +473,7 @@ _default_show = warnings.showwarning
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 for bad input, 1 for a failure)."""
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     previous, warnings.showwarning = warnings.showwarning, _show_warning
     try:
         return int(args.func(args))
