@@ -108,8 +108,10 @@ class DatasetMismatchError(UavTrackError, ValueError):
 
 
 class DatasetWriteError(UavTrackError, RuntimeError):
-    """A dataset file that could not be written (a full disk, a vanished folder); the episode
-    being written was removed and the committed ones are kept."""
+    """A dataset file that could not be written (a full disk, a vanished folder).
+
+    The episode being written was removed; the committed ones are kept.
+    """
 
 
 class InternalError(UavTrackError, RuntimeError):
