@@ -241,6 +241,30 @@ def test_replay_from_the_spec_reproduces_the_episode_bit_for_bit(ds: Path) -> No
             copy.unlink(missing_ok=True)
 
 
+def test_rows_are_what_the_harness_world_shows_and_the_chunk_it_is_given(ds: Path) -> None:
+    from uavtrack import _core
+
+    e = _jsonl(ds / "meta/episodes.jsonl")[1]
+    rec = replay(e["spec"], e["source"])
+    # The harness's world: 5 ticks per step, images on, no antialiasing (harness._run_loop).
+    world = _core.World(json.dumps(e["spec"]), 5, True)
+    for t in range(e["length"]):
+        obs = world.observation()
+        images = world.images()
+        assert images is not None and images.shape == (4, 224, 224, 3)
+        np.testing.assert_array_equal(images[-1], rec["frames"][t])
+        if t >= 1:
+            np.testing.assert_array_equal(images[-2], rec["frames"][t - 1])
+        np.testing.assert_array_equal(obs["state"], rec["state"][t])
+        np.testing.assert_array_equal(obs["target_pose"], rec["target_pose"][t])
+        np.testing.assert_array_equal(obs["uav_pose"], rec["uav_pose"][t])
+        assert obs["tracked"] == rec["tracked"][t]
+        world.step(rec["action"][t])
+    assert world.done
+    # The letterbox: 224x168 of picture centred in black rows.
+    assert not rec["frames"][:, :28].any() and not rec["frames"][:, -28:].any()
+
+
 def test_expert_episodes_store_the_continuous_plan(ds: Path) -> None:
     sources = {e["episode_index"]: e["source"] for e in _jsonl(ds / "meta/episodes.jsonl")}
     assert "expert" in sources.values() and "perturbed" in sources.values()
@@ -345,6 +369,40 @@ def test_a_kill_between_the_files_and_the_commit_mark_is_cut_on_resume(tmp_path:
     assert _consistent(out) == 2
     _small(out, resume=True)
     _small(tmp_path / "whole")
+    assert _files(out) == _files(tmp_path / "whole")
+
+
+def test_a_killed_collection_resumes_to_the_same_bytes(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "ds"
+    code = (
+        "from uavtrack.data import collect; "
+        f"collect({str(out)!r}, episodes=40, horizon={HORIZON}, workers=1, "
+        "mix='expert=0.5,perturbed=0.5')"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    info = out / "meta/info.json"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if info.exists() and json.loads(info.read_text() or "{}").get("total_episodes", 0) >= 3:
+            break
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    n = json.loads(info.read_text())["total_episodes"]
+    assert 3 <= n < 40
+    # Every committed episode is whole; at most one more has files past the commit mark.
+    assert n <= len(list((out / "data").rglob("*.parquet"))) <= n + 1
+    for k in range(n):
+        assert pq.read_metadata(out / lr.data_path(k)).num_rows > 0
+    m = max(n + 1, 6)
+    _small(out, episodes=m, resume=True)
+    _small(tmp_path / "whole", episodes=m)
+    assert _consistent(out) == m
     assert _files(out) == _files(tmp_path / "whole")
 
 

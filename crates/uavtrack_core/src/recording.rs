@@ -58,7 +58,7 @@ pub fn collection_specs(
         cells: Cell::standard(),
         episodes_per_cell: 1,
         seed,
-        protocol: protocol.clone(),
+        protocol: *protocol,
     };
     grid.validate()?;
     let slots: Vec<Slot> = (start..start + count as u64)

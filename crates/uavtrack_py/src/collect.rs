@@ -59,7 +59,10 @@ fn to_dict<'py>(py: Python<'py>, r: Recording) -> PyResult<Bound<'py, PyDict>> {
     )?;
     d.set_item("tracked", PyArray1::from_vec(py, r.tracked))?;
     d.set_item("spec_json", r.spec.to_json())?;
-    d.set_item("result_json", serde_json::to_string(&r.result).unwrap_or_default())?;
+    d.set_item(
+        "result_json",
+        serde_json::to_string(&r.result).unwrap_or_default(),
+    )?;
     Ok(d)
 }
 

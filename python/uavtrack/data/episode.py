@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
@@ -67,7 +67,6 @@ class RecordedEpisode:
     target_pose: np.ndarray
     uav_pose: np.ndarray
     tracked: np.ndarray
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def length(self) -> int:
