@@ -476,7 +476,7 @@ def test_arguments_are_checked_before_anything_is_written(tmp_path: Path) -> Non
         {"episodes": 2, "frames": 10},
         {"mix": "expert=0.5"},
         {"mix": "human=1"},
-        {"formats": "hdf5"},
+        {"formats": "zarr"},
         {"towns": "Town01"},
         {"towns": list(UNSEEN_TOWNS)},
         {"workers": 0},

@@ -20,7 +20,7 @@ from .suites import SUITES
 from .tables import overall_table
 
 # The dataset formats of `uavtrack collect` (uavtrack.data.FORMATS, without importing it).
-DATASET_FORMATS: tuple[str, ...] = ("lerobot",)
+DATASET_FORMATS: tuple[str, ...] = ("lerobot", "hdf5")
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 

@@ -21,6 +21,7 @@ from .collect import (
     replay,
 )
 from .episode import SOURCES, EpisodeWriter, RecordedEpisode, Staged, record_episodes
+from .hdf5 import Hdf5Writer
 from .lerobot import LeRobotWriter
 
 __all__ = [
@@ -31,6 +32,7 @@ __all__ = [
     "WRITERS",
     "CollectConfig",
     "EpisodeWriter",
+    "Hdf5Writer",
     "LeRobotWriter",
     "RecordedEpisode",
     "Staged",

@@ -42,10 +42,14 @@ from ..runs import LOCK, RunLock, write_json
 from ..specs import SEEN_TOWNS, UNSEEN_TOWNS, resolve_towns
 from .card import write_card
 from .episode import SOURCES, EpisodeWriter, RecordedEpisode, Staged, record_episodes
+from .hdf5 import Hdf5Writer
 from .lerobot import LeRobotWriter
 
 # The formats `--format` accepts; a writer of the EpisodeWriter protocol per name.
-WRITERS: dict[str, Callable[[], EpisodeWriter[Any]]] = {"lerobot": LeRobotWriter}
+WRITERS: dict[str, Callable[[], EpisodeWriter[Any]]] = {
+    "lerobot": LeRobotWriter,
+    "hdf5": Hdf5Writer,
+}
 FORMATS: tuple[str, ...] = tuple(WRITERS)
 DEFAULT_MIX: dict[str, float] = {"expert": 0.22, "perturbed": 0.78}
 COLLECT_META = "meta/uavtrack_collect.json"
