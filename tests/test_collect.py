@@ -422,6 +422,32 @@ def test_a_full_disk_is_a_clear_error_that_removes_the_partial_episode(
     assert _consistent(out) >= 1  # two encoders: which episode hit the full disk may vary
 
 
+def test_a_failed_commit_is_undone(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    out = tmp_path / "ds"
+    real = lr._append_line
+    calls = {"n": 0}
+
+    def flaky(path: Path, value: object) -> None:
+        if path.name == "episodes.jsonl":
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        real(path, value)
+
+    monkeypatch.setattr(lr, "_append_line", flaky)
+    with pytest.raises(DatasetWriteError, match="2 episodes are committed"):
+        _small(out, workers=1)
+    assert _consistent(out) == 2
+    assert (
+        len(_jsonl(out / "meta/tasks.jsonl"))
+        == json.loads((out / "meta/info.json").read_text())["total_tasks"]
+    )
+    monkeypatch.undo()
+    _small(out, resume=True)
+    _small(tmp_path / "whole")
+    assert _files(out) == _files(tmp_path / "whole")
+
+
 def test_a_non_empty_out_needs_resume_or_overwrite(
     ds: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

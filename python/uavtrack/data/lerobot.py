@@ -389,17 +389,38 @@ class LeRobotWriter:
             raise RuntimeError(
                 f"episode {staged.episode_index} committed after {self.info['total_episodes']}"
             )
-        for src, dst in staged.moves:
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(src, dst)
-        while len(self.tasks) <= staged.task_index:
-            task = self.pending_tasks.pop(0)
-            _append_line(self.root / TASKS_PATH, {"task_index": len(self.tasks), "task": task})
-            self.tasks.append(task)
-        _append_line(self.root / EPISODES_STATS_PATH, staged.stats_line)
-        _append_line(self.root / EPISODES_PATH, staged.episode_line)
-        self._set_counts(staged.episode_index + 1, self.info["total_frames"] + staged.length)
-        write_json(self.root / INFO_PATH, self.info)
+        lines = [self.root / p for p in (TASKS_PATH, EPISODES_STATS_PATH, EPISODES_PATH)]
+        sizes = [p.stat().st_size if p.exists() else 0 for p in lines]
+        n_tasks = len(self.tasks)
+        new_tasks = self.pending_tasks[: max(0, staged.task_index + 1 - n_tasks)]
+        moved: list[Path] = []
+        try:
+            for src, dst in staged.moves:
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(src, dst)
+                moved.append(dst)
+            for i, task in enumerate(new_tasks):
+                _append_line(lines[0], {"task_index": n_tasks + i, "task": task})
+            _append_line(lines[1], staged.stats_line)
+            _append_line(lines[2], staged.episode_line)
+            before = dict(self.info)
+            self.tasks.extend(new_tasks)
+            self._set_counts(staged.episode_index + 1, self.info["total_frames"] + staged.length)
+            try:
+                write_json(self.root / INFO_PATH, self.info)
+            except BaseException:
+                self.info = before
+                del self.tasks[n_tasks:]
+                raise
+        except BaseException:
+            # Undo the episode: its files and lines go, the commit mark is unchanged.
+            for dst in moved:
+                dst.unlink(missing_ok=True)
+            for p, size in zip(lines, sizes, strict=True):
+                if p.exists():
+                    os.truncate(p, size)
+            raise
+        del self.pending_tasks[: len(new_tasks)]
 
     def discard(self, staged: StagedLeRobot) -> None:
         """Removes the staged files (temporary ones; never a committed file)."""
