@@ -39,14 +39,15 @@ EPISODES = 20
 READS = 200
 
 
-def _collect(tmp: Path, workers: int) -> tuple[dict, float]:
+def _collect(tmp: Path, workers: int) -> tuple[dict, dict, float]:
     config = make_config(episodes=EPISODES)
     planned = plan_episodes(config, 0, EPISODES)
     t0 = time.perf_counter()
     record_episodes([p["spec"] for p in planned], [p["source"] for p in planned], workers)
     record_only = time.perf_counter() - t0
     r = collect(tmp / "ds", episodes=EPISODES, workers=workers)
-    return r, r["frames"] / record_only
+    both = collect(tmp / "both", episodes=EPISODES, workers=workers, formats="lerobot,hdf5")
+    return r, both, r["frames"] / record_only
 
 
 def _video(
@@ -136,7 +137,7 @@ def main() -> int:
     """Runs the benchmark and rewrites the collect section of BENCHMARKS.md."""
     workers = os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:
-        r, record_fps = _collect(Path(tmp), workers)
+        r, both, record_fps = _collect(Path(tmp), workers)
         rows = _storage(Path(tmp))
     raw = 224 * 224 * 3 / 1024
     lines = [
@@ -151,6 +152,8 @@ def main() -> int:
         "|---|---:|---:|---:|",
         f"| collect, LeRobot v2.1 | {r['frames']:,} | {r['seconds']:.1f} | "
         f"{r['frames_per_s']:,.0f} |",
+        f"| collect, LeRobot v2.1 and HDF5 | {both['frames']:,} | {both['seconds']:.1f} | "
+        f"{both['frames_per_s']:,.0f} |",
         f"| recording alone (peer) | {r['frames']:,} | {r['frames'] / record_fps:.1f} | "
         f"{record_fps:,.0f} |",
         "",
