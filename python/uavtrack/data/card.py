@@ -75,18 +75,36 @@ def card_text(config: CollectConfig, episodes: Sequence[dict[str, Any]]) -> str:
         *_table("source", episodes, "source"),
         "## Loading",
         "",
-        "```python",
-        "from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lerobot 0.3.3",
-        'ds = LeRobotDataset("uavtrack/expert", root="<this folder>", video_backend="pyav",',
-        '                    delta_timestamps={"observation.images.cam_high": '
-        "[-0.6, -0.4, -0.2, 0.0]})",
-        "```",
-        "",
-        "Every episode's spec is in `meta/episodes.jsonl`; replaying it with its source "
+        *_loading(config.formats),
+        "Every episode's spec is in its metadata; replaying it with its source "
         "(`uavtrack.data.replay`) gives the same rows bit for bit.",
         "",
     ]
     return "\n".join(lines)
+
+
+def _loading(formats: Sequence[str]) -> list[str]:
+    out = []
+    if "lerobot" in formats:
+        out += [
+            "```python",
+            "from lerobot.datasets.lerobot_dataset import LeRobotDataset  # lerobot 0.3.3",
+            'ds = LeRobotDataset("uavtrack/expert", root="<this folder>", video_backend="pyav",',
+            '                    delta_timestamps={"observation.images.cam_high": '
+            "[-0.6, -0.4, -0.2, 0.0]})",
+            "```",
+            "",
+        ]
+    if "hdf5" in formats:
+        out += [
+            "```python",
+            "import h5py  # one file per episode: hdf5/episode_N.hdf5",
+            'with h5py.File("<this folder>/hdf5/episode_0.hdf5") as f:',
+            '    frames, state = f["Observations/Images/cam_high"][:], f["State"][:]',
+            "```",
+            "",
+        ]
+    return out
 
 
 def write_card(root: Path, config: CollectConfig, episodes: Sequence[dict[str, Any]]) -> None:
