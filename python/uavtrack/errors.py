@@ -56,6 +56,10 @@ class PolicyContractError(PolicyError, ValueError):
             f"({len(self.problems)} problem{'s' if len(self.problems) != 1 else ''}):\n{lines}"
         )
 
+    def __reduce__(self) -> tuple[type, tuple[str, list[str]]]:
+        # Pickled with its own arguments (Ray ships errors from the workers to the driver).
+        return type(self), (self.path, self.problems)
+
 
 class PolicyRuntimeError(PolicyError, RuntimeError):
     """A policy that raised, or returned outputs of the wrong shape, while running."""
@@ -87,8 +91,13 @@ class DamagedRunError(UavTrackError, ValueError):
     def __init__(self, path: str, line: int | None, problem: str, way_out: str) -> None:
         self.path = path
         self.line = line
+        self.problem = problem
+        self.way_out = way_out
         where = f"{path}, line {line}" if line is not None else str(path)
         super().__init__(f"{where}: {problem}; {way_out}")
+
+    def __reduce__(self) -> tuple[type, tuple[str, int | None, str, str]]:
+        return type(self), (self.path, self.line, self.problem, self.way_out)
 
 
 class DamagedRunWarning(UserWarning):
@@ -114,6 +123,17 @@ class DatasetWriteError(UavTrackError, RuntimeError):
     """
 
 
+class RayUnavailableError(InvalidParameterError):
+    """``ray=`` / ``--ray`` without Ray installed (``pip install 'uavtrack[ray]'``)."""
+
+
+class WorkerLostError(UavTrackError, RuntimeError):
+    """Episodes whose Ray workers died more often than the retry bound, or no worker left.
+
+    The episodes finished before are kept; ``--resume`` runs the rest.
+    """
+
+
 class InternalError(UavTrackError, RuntimeError):
     """A bug inside uavtrack's core, caught before it could crash Python."""
 
@@ -133,6 +153,7 @@ __all__ = [
     "PolicyLoadError",
     "PolicyRuntimeError",
     "ProtocolMismatchError",
+    "RayUnavailableError",
     "RunExistsError",
     "RunFolderError",
     "RunLockedError",
@@ -140,4 +161,5 @@ __all__ = [
     "SpecError",
     "UavTrackError",
     "UnknownTownError",
+    "WorkerLostError",
 ]

@@ -14,14 +14,16 @@ out while one runs (:mod:`uavtrack.runs`).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import platform
 import re
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import ExitStack
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -46,6 +48,9 @@ from .results import (
 )
 from .runs import RunLock, read_episodes, read_run, run_folder, write_json
 from .suites import Episode, build_suite
+
+if TYPE_CHECKING:
+    from .distributed import RayConfig
 
 DEFAULT_WARMUP = 10
 _NOISE_KEY = 0x6E6F697365  # "noise": the episode's noise stream is apart from the world's
@@ -344,6 +349,7 @@ def evaluate(
     outline: bool = True,
     progress: bool = True,
     protocol: str | Mapping[str, Any] | None = None,
+    ray: bool | str | RayConfig | None = None,
     **protocol_overrides: Any,
 ) -> EvaluationResults:
     """Evaluates a policy on a suite; writes the run to ``out/run`` and returns its results.
@@ -371,6 +377,9 @@ def evaluate(
         progress: Show a progress bar with live SR and ATF.
         protocol: ``"default"``, ``"strict"`` or a protocol dict (:mod:`uavtrack.protocol`);
             recorded in ``run.json`` and ``summary.json``.
+        ray: Shard the episodes over Ray workers (:mod:`uavtrack.distributed`): True or
+            ``"local"`` for a new local cluster, ``"auto"``, an address, or a ``RayConfig``.
+            The run folder, its files and resume are the same as a local run's.
         **protocol_overrides: Readings changed on top of `protocol` (``fov``, ``d_min``,
             ``start``, ``distractors``, ``collisions``, ``state``, ``horizon``, ...).
 
@@ -385,6 +394,8 @@ def evaluate(
         RunLockedError: another evaluation is writing to the same run folder.
         DamagedRunError: a run file to resume cannot be read back (file and line named).
         InvalidParameterError: a bad suite, filter or count.
+        RayUnavailableError: `ray` is given but Ray is not installed.
+        WorkerLostError: episodes lost their Ray workers too often; finished ones are kept.
     """
     # Every argument is checked before anything is loaded or written.
     batch = check_int("batch", batch, 1, 4096)
@@ -406,6 +417,15 @@ def evaluate(
             f"invalid videos {videos!r} with batch {batch}; expected a count >= 0, and "
             "videos only in latency mode (batch 1)"
         )
+    ray_config = None
+    if ray is not None and ray is not False:
+        from .distributed import resolve_ray
+
+        ray_config = resolve_ray(ray)
+        if videos:
+            raise InvalidParameterError(
+                f"invalid videos {videos!r} with ray; videos are recorded by local runs only"
+            )
     resolved = resolve_protocol(protocol, **protocol_overrides)
     loaded = load_policy(policy, device=device, threads=threads)
     episodes = build_suite(
@@ -435,19 +455,44 @@ def evaluate(
         "batch": batch,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
     }
-    with RunLock(run_dir):
+    with RunLock(run_dir), ExitStack() as stack:
         if overwrite:
             _clear_run(run_dir)
         finished = _open_run(run_dir, config, resume)
+        stream = None
+        if ray_config is not None:  # connected once the folder is known to be usable
+            from .distributed import RaySession
+
+            session = stack.enter_context(RaySession(ray_config))
+            stream = functools.partial(
+                session.evaluate_stream,
+                loaded,
+                batch=batch,
+                threads=threads,
+                warmup=warmup,
+                device=device,
+            )
         write_json(run_dir / RUN, config)
         done_keys = {e["key"] for e in finished}
         todo = [e for e in episodes if e.key not in done_keys]
         throughput: dict[str, Any] = {}
         try:
             throughput = _execute(
-                loaded, todo, finished, run_dir, batch, threads, warmup, videos, progress, outline
+                loaded,
+                todo,
+                finished,
+                run_dir,
+                batch,
+                threads,
+                warmup,
+                videos,
+                progress,
+                outline,
+                stream,
             )
         finally:
+            if stream is not None and throughput:
+                throughput["ray"] = session.stats
             # Also after a failure or an interrupt: the finished episodes get their tables.
             results = EvaluationResults.load(run_dir, with_throughput=False)
             results.summary["throughput"] = throughput
@@ -480,8 +525,13 @@ def _execute(
     videos: int,
     progress: bool,
     outline: bool = True,
+    remote: Callable[[Sequence[Episode]], Iterator[tuple[dict, dict]]] | None = None,
 ) -> dict[str, Any]:
-    """Runs the missing episodes, appending each as it ends; returns this session's throughput."""
+    """Runs the missing episodes, appending each as it ends; returns this session's throughput.
+
+    `remote` gives the episodes' results from elsewhere (Ray workers) in place of the local
+    loops; they are written, counted and summarised the same way.
+    """
     from tqdm import tqdm
 
     total = len(todo) + len(finished)
@@ -492,12 +542,14 @@ def _execute(
     warm = _Warmup(warmup)
     writer = RunWriter(run_dir)
     start = time.perf_counter()
+    stream: Iterator[tuple[dict, dict]] | None = None
     try:
         with tqdm(
             total=total, initial=count, unit="ep", desc=policy.name, disable=not progress
         ) as bar:
-            stream: Iterator[tuple[dict, dict]]
-            if batch == 1:
+            if remote is not None:
+                stream = remote(todo)
+            elif batch == 1:
                 stream = (
                     _run_single(
                         policy, ep, warm, _video_path(run_dir, ep) if k < videos else None, outline
@@ -514,6 +566,9 @@ def _execute(
                 bar.set_postfix(SR=f"{tally.sr:.2f}", ATF=f"{tally.atf:.0f}")
                 bar.update(1)
     finally:
+        close = getattr(stream, "close", None)  # a generator: its cleanup runs now
+        if close is not None:
+            close()
         writer.close()
     wall = time.perf_counter() - start
     ran = count - len(finished)
