@@ -24,7 +24,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import _core
 from ..checks import SEED_MAX, THREADS_MAX, check_int, check_names
@@ -44,6 +44,9 @@ from .card import write_card
 from .episode import SOURCES, EpisodeWriter, RecordedEpisode, Staged, record_episodes
 from .hdf5 import Hdf5Writer
 from .lerobot import LeRobotWriter
+
+if TYPE_CHECKING:
+    from ..distributed import RayConfig
 
 # The formats `--format` accepts; a writer of the EpisodeWriter protocol per name.
 WRITERS: dict[str, Callable[[], EpisodeWriter[Any]]] = {
@@ -267,11 +270,22 @@ class _Pending:
 class Collector:
     """One collection into a folder (see :func:`collect`)."""
 
-    def __init__(self, out: Path, config: CollectConfig, workers: int, progress: bool) -> None:
+    def __init__(
+        self,
+        out: Path,
+        config: CollectConfig,
+        workers: int,
+        progress: bool,
+        recorder: Callable[..., list[dict[str, Any]]] | None = None,
+        batch: int | None = None,
+    ) -> None:
         self.out = out
         self.config = config
         self.workers = workers
         self.progress = progress
+        # Where episodes are recorded: the core's pool here, or Ray workers (uavtrack.distributed).
+        self.recorder = recorder
+        self.batch = 2 * workers if batch is None else batch
         self.writers: list[EpisodeWriter[Any]] = [WRITERS[f]() for f in config.formats]
         self.episodes: list[dict[str, Any]] = []  # committed summaries (with "length")
         self.frames = 0
@@ -298,7 +312,7 @@ class Collector:
         """Records, writes and commits episodes until the requested size; returns a summary."""
         from tqdm import tqdm
 
-        batch = 2 * self.workers
+        batch = self.batch
         start_frames, t0 = self.frames, time.perf_counter()
         recorder = ThreadPoolExecutor(1, thread_name_prefix="uavtrack-record")
         pool = ThreadPoolExecutor(self.workers, thread_name_prefix="uavtrack-write")
@@ -386,9 +400,11 @@ class Collector:
 
     def _record(self, start: int, count: int) -> list[dict[str, Any]]:
         planned = plan_episodes(self.config, start, count)
-        recs = record_episodes(
-            [p["spec"] for p in planned], [p["source"] for p in planned], self.workers
-        )
+        specs, sources = [p["spec"] for p in planned], [p["source"] for p in planned]
+        if self.recorder is not None:
+            recs = self.recorder(specs, sources)
+        else:
+            recs = record_episodes(specs, sources, self.workers)
         for p, r in zip(planned, recs, strict=True):
             r["key"], r["source"] = p["key"], p["source"]
         return recs
@@ -438,6 +454,7 @@ def collect(
     overwrite: bool = False,
     workers: int | None = None,
     progress: bool = False,
+    ray: bool | str | RayConfig | None = None,
     **kwargs: Any,
 ) -> dict[str, Any]:
     """Collects expert episodes into a dataset folder (LeRobot v2.1; see docs/DATASETS.md).
@@ -448,6 +465,8 @@ def collect(
         overwrite: Replace the collection in `out`.
         workers: Threads for recording and for encoding (default: all cores).
         progress: Show a progress bar (frames/s, ETA).
+        ray: Record the episodes on Ray workers (as ``uavtrack.evaluate``'s `ray`); the
+            driver writes the files, so the dataset is the same bit for bit.
         **kwargs: The collection's arguments (:func:`make_config`): ``towns``, ``episodes`` or
             ``frames``, ``mix``, ``seed``, ``formats``, ``allow_unseen``, ``protocol``,
             protocol overrides (``horizon``...), ``command``.
@@ -461,8 +480,14 @@ def collect(
         DatasetMismatchError: `resume` with other arguments than the stored ones.
         RunFolderError: `out` cannot be created or written, or another collection holds it.
         DatasetWriteError: a file could not be written (the partial episode is removed).
+        RayUnavailableError: `ray` is given but Ray is not installed.
     """
     config = make_config(**kwargs)
+    ray_config = None
+    if ray is not None and ray is not False:
+        from ..distributed import resolve_ray
+
+        ray_config = resolve_ray(ray)
     if resume and overwrite:
         raise InvalidParameterError("give --resume or --overwrite, not both")
     n_workers = (os.cpu_count() or 1) if workers is None else workers
@@ -479,11 +504,22 @@ def collect(
         ) from None
     try:
         resuming = _prepare_folder(root, config, resume, overwrite)
-        collector = Collector(root, config, n_workers, progress)
-        try:
-            collector.open(resuming)
-        except OSError as e:
-            raise collector._write_error(e) from e
-        return collector.run()
+        if ray_config is not None:
+            from ..distributed import RaySession
+
+            with RaySession(ray_config) as session:
+                record, slots = session.recorder(0)
+                batch = 2 * slots * ray_config.cpus_per_worker
+                collector = Collector(root, config, n_workers, progress, record, batch)
+                return _run(collector, resuming)
+        return _run(Collector(root, config, n_workers, progress), resuming)
     finally:
         lock.__exit__(None, None, None)
+
+
+def _run(collector: Collector, resuming: bool) -> dict[str, Any]:
+    try:
+        collector.open(resuming)
+    except OSError as e:
+        raise collector._write_error(e) from e
+    return collector.run()
