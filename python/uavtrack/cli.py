@@ -79,6 +79,19 @@ def _protocol_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--tolerance", type=int, help="untracked steps that are fatal (paper: 15)")
 
 
+def _ray_arg(p: argparse.ArgumentParser, what: str) -> None:
+    """``--ray [ADDRESS]``: a new local cluster, ``auto`` or an address (uavtrack.distributed)."""
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help=f"{what}: a new local cluster without ADDRESS, 'auto' for the running one, or "
+        "HOST:6379 (pip install 'uavtrack[ray]')",
+    )
+
+
 def _d_min(text: str) -> str | float:
     if text in ("nested", "banded"):
         return text
@@ -163,6 +176,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         protocol=_protocol(args),
         command=shlex.join(["uavtrack", *getattr(args, "argv", [])]),
+        ray=args.ray,
     )
     print(
         f"{result['out']}: {result['episodes']} episodes, {result['frames']} frames "
@@ -245,6 +259,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         outline=not args.no_outline,
         progress=not args.no_progress,
         protocol=_protocol(args),
+        ray=args.ray,
     )
     s = results.summary
     t = s.get("throughput") or {}
@@ -259,6 +274,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             f"this session: {t['episodes']} episodes, {t['steps']} steps in {t['seconds']:.1f} s "
             f"({t['episodes_per_minute']:.1f} episodes/min, {t['steps_per_second']:,.0f} steps/s, "
             f"batch {t['batch']})"
+        )
+    on_ray = t.get("ray")
+    if on_ray:
+        print(
+            f"on Ray ({on_ray['address']}): {on_ray['workers']} workers of "
+            f"{on_ray['cpus_per_worker']} CPU, {on_ray['worker_deaths']} lost workers, "
+            f"{on_ray['retried_chunks']} chunks run again"
         )
     invalid = sum(e["invalid_controls"] for e in results.episodes)
     if invalid:
@@ -401,6 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-outline", action="store_true", help="videos without the target's box outlined"
     )
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _ray_arg(e, "episodes sharded over Ray workers")
     _protocol_args(e)
     e.set_defaults(func=cmd_evaluate)
 
@@ -444,6 +467,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--resume", action="store_true", help="continue a collection in --out")
     c.add_argument("--overwrite", action="store_true", help="replace the collection in --out")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _ray_arg(c, "episodes recorded on Ray workers, written here")
     _protocol_args(c)
     c.set_defaults(func=cmd_collect)
 

@@ -43,6 +43,12 @@ INSTALL = "pip install 'uavtrack[ray]'"
 MAX_RETRIES = 3
 # A new local cluster, and a connection: no dashboard, and only warnings from Ray itself.
 _INIT = {"include_dashboard": False, "logging_level": "warning"}
+_ACTIVE: list[RaySession] = []
+
+
+def active_sessions() -> list[RaySession]:
+    """The Ray sessions of this process that are open (for diagnostics and tests)."""
+    return list(_ACTIVE)
 
 
 @dataclass(frozen=True)
@@ -271,6 +277,7 @@ class RaySession:
         self.slots: list[_Slot] = []
         if self.ray.is_initialized():
             self.stats["address"] = "this process's Ray"
+            _ACTIVE.append(self)
             return
         try:
             if config.address is None:
@@ -286,6 +293,7 @@ class RaySession:
             ) from e
         self.started = True
         self.stats["address"] = config.address or "new local cluster"
+        _ACTIVE.append(self)
 
     def __enter__(self) -> RaySession:
         return self
@@ -296,6 +304,8 @@ class RaySession:
     def close(self) -> None:
         """Stops this session's workers, and the cluster if this session started it."""
         self._stop_workers()
+        if self in _ACTIVE:
+            _ACTIVE.remove(self)
         if self.started:
             self.ray.shutdown()
             self.started = False
@@ -313,10 +323,15 @@ class RaySession:
         return [s.pid for s in self.slots]
 
     def start_workers(self, kind: str, name: str, payload: Any, items: int, **kw: Any) -> int:
-        """Starts one actor per free worker slot (at most `items`); returns how many."""
+        """Starts one actor per worker slot of the cluster (at most `items`); returns how many.
+
+        The slots are the cluster's CPUs over ``cpus_per_worker``, busy or not: actors whose
+        CPUs are taken (by another job, or by the workers of a run that just ended) start
+        when they are free.
+        """
         cpus = self.config.cpus_per_worker
-        free = float(self.ray.available_resources().get("CPU", 0.0))
-        n = max(1, min(items, int(free // cpus)))
+        total = float(self.ray.cluster_resources().get("CPU", 0.0))
+        n = max(1, min(items, int(total // cpus)))
         remote = self.ray.remote(Worker).options(
             num_cpus=cpus,
             max_restarts=self.config.max_restarts,
@@ -426,7 +441,7 @@ class RaySession:
         written: set[str] = set()
         t0 = time.perf_counter()
         try:
-            for i, outcome in self.run("evaluate", [(c, batch) for c in chunks], _keys(chunks)):
+            for _, outcome in self.run("evaluate", [(c, batch) for c in chunks], _keys(chunks)):
                 for record, timing in outcome.results:
                     if record["key"] not in written:
                         written.add(record["key"])
