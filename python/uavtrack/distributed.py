@@ -275,6 +275,7 @@ class RaySession:
         self.started = False
         self.stats: dict[str, Any] = {"workers": 0, "worker_deaths": 0, "retried_chunks": 0}
         self.slots: list[_Slot] = []
+        self._t_start = time.perf_counter()
         if self.ray.is_initialized():
             self.stats["address"] = "this process's Ray"
             _ACTIVE.append(self)
@@ -338,6 +339,7 @@ class RaySession:
             max_task_retries=0,
             max_concurrency=2,
         )
+        self._t_start = time.perf_counter()
         self.slots = [_Slot(remote.remote(kind, name, payload, **kw)) for _ in range(n)]
         self.stats["workers"] = n
         self.stats["cpus_per_worker"] = cpus
@@ -379,6 +381,9 @@ class RaySession:
                 try:
                     self.slots[k].pid = ray.get(ref)
                     idle.append(k)
+                    # Until the last worker answered first: start-up (processes, policy load).
+                    self.stats.setdefault("ready_s", [])
+                    self.stats["ready_s"].append(round(time.perf_counter() - self._t_start, 3))
                 except lost as e:
                     dead.append(_first_line(e))
                 except ray.exceptions.RayTaskError as e:  # the policy failed to load there
