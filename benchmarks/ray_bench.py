@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sections import write_section  # noqa: E402
 
 import uavtrack  # noqa: E402
-from uavtrack.distributed import RayConfig, RaySession, Worker  # noqa: E402
+from uavtrack.distributed import Worker  # noqa: E402
 from uavtrack.policy import PolicyBatch, PolicyInputs  # noqa: E402
 from uavtrack.results import RunWriter  # noqa: E402
 
@@ -45,6 +45,7 @@ class CameraExpert:
     inputs = PolicyInputs(images=True, privileged=True)
 
     def run(self, batch: PolicyBatch) -> tuple[np.ndarray, None]:
+        """The expert's chunks; the frames are rendered, and not looked at."""
         assert batch.expert is not None and batch.images is not None
         return batch.expert("expert"), None
 
