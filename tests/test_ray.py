@@ -161,8 +161,10 @@ def test_a_policy_that_raises_on_a_worker_stops_the_run_as_locally(
         uavtrack.evaluate(policy, out=tmp_path, run="local", **SUITE)
     with pytest.raises(PolicyRuntimeError) as there:
         uavtrack.evaluate(policy, out=tmp_path, run="r", ray=RayConfig(chunk=1), **SUITE)
-    assert str(there.value) == str(here.value) == (
-        f"policy 'py-expert' broke on purpose (episode {keys[5]})"
+    assert (
+        str(there.value)
+        == str(here.value)
+        == (f"policy 'py-expert' broke on purpose (episode {keys[5]})")
     )
     kept = _by_key(tmp_path / "r")
     assert kept and keys[5] not in kept
@@ -202,7 +204,9 @@ def _cut(run_dir: Path, keep: int) -> None:
     path.write_text("".join(lines[:keep]) + lines[keep][:20])
 
 
-@pytest.mark.parametrize("first, then", [(True, None), (None, True)], ids=["ray-local", "local-ray"])
+@pytest.mark.parametrize(
+    "first, then", [(True, None), (None, True)], ids=["ray-local", "local-ray"]
+)
 def test_resume_across_local_and_ray(
     tmp_path: Path, local_runs: dict[str, Path], first: Any, then: Any
 ) -> None:
