@@ -20,11 +20,13 @@ test-rust: ## cargo test for the whole workspace
 test-python: ## pytest without the slow closed-loop acceptance runs
 	$(PYTHON) -m pytest
 
-bench: ## criterion, renderer vs PyBullet, evaluation harness, collection; written to BENCHMARKS.md
+bench: ## criterion, renderer vs PyBullet, evaluation harness, collection, Ray; written to BENCHMARKS.md
 	$(PYTHON) benchmarks/core_bench.py
 	$(PYTHON) benchmarks/render_bench.py
 	$(PYTHON) benchmarks/harness_bench.py
 	$(PYTHON) benchmarks/collect_bench.py
+	@if $(PYTHON) -c "import ray" 2>/dev/null; then $(PYTHON) benchmarks/ray_bench.py; \
+	else echo "ray_bench.py skipped: pip install '.[ray]'"; fi
 
 lint: ## rustfmt, clippy (warnings are errors), ruff, mypy, stubtest (needs the built extension)
 	cargo fmt --all --check

@@ -323,14 +323,15 @@ class RaySession:
         """The process ids of this session's workers (as last reported)."""
         return [s.pid for s in self.slots]
 
-    def start_workers(self, kind: str, name: str, payload: Any, items: int, **kw: Any) -> int:
+    def start_workers(
+        self, kind: str, name: str, payload: Any, items: int, cpus: int, **kw: Any
+    ) -> int:
         """Starts one actor per worker slot of the cluster (at most `items`); returns how many.
 
         The slots are the cluster's CPUs over ``cpus_per_worker``, busy or not: actors whose
         CPUs are taken (by another job, or by the workers of a run that just ended) start
         when they are free.
         """
-        cpus = self.config.cpus_per_worker
         total = float(self.ray.cluster_resources().get("CPU", 0.0))
         n = max(1, min(items, int(total // cpus)))
         remote = self.ray.remote(Worker).options(
@@ -432,12 +433,14 @@ class RaySession:
         chunk = self.config.chunk or 2 * batch
         chunks = [list(todo[i : i + chunk]) for i in range(0, len(todo), chunk)]
         kind, name, payload = ship_policy(self.ray, policy, policy)
+        # --threads N reserves N CPUs per worker: its onnxruntime and worlds get them.
         per_worker = threads or self.config.cpus_per_worker
         self.start_workers(
             kind,
             name,
             payload,
             len(chunks),
+            per_worker,
             device=device,
             threads=per_worker,
             warmup=warmup,
@@ -465,7 +468,9 @@ class RaySession:
             the workers and returns them in order.
         """
         per_worker = threads or self.config.cpus_per_worker
-        n = self.start_workers("", "", None, 10**6, device="cpu", threads=per_worker, warmup=0)
+        n = self.start_workers(
+            "", "", None, 10**6, per_worker, device="cpu", threads=per_worker, warmup=0
+        )
 
         def record(specs: Sequence[dict[str, Any]], sources: Sequence[str]) -> list[dict]:
             size = -(-len(specs) // n)

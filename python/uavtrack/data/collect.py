@@ -508,7 +508,7 @@ def collect(
             from ..distributed import RaySession
 
             with RaySession(ray_config) as session:
-                record, slots = session.recorder(0)
+                record, slots = session.recorder(ray_config.cpus_per_worker)
                 batch = 2 * slots * ray_config.cpus_per_worker
                 collector = Collector(root, config, n_workers, progress, record, batch)
                 return _run(collector, resuming)
