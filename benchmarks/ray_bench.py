@@ -111,7 +111,7 @@ def main() -> int:
                 "local, batch 8": _evaluate(policy, out, f"{name}-l8", batch=8, **kw),
             }
         t0 = time.perf_counter()
-        ray.init(num_cpus=CPUS, include_dashboard=False, logging_level="warning")
+        ray.init(address="local", num_cpus=CPUS, include_dashboard=False, logging_level="warning")
         cluster_start = time.perf_counter() - t0
         try:
             ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])

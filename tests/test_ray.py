@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -34,7 +35,7 @@ SUITE: dict[str, Any] = {"quick": True, "horizon": HORIZON, "progress": False}
 @pytest.fixture(scope="module", autouse=True)
 def cluster() -> Any:
     # One small cluster for the module; evaluate(ray=True) uses it and leaves it running.
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning")
     # The policies defined here travel by value: the workers cannot import this test module.
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
     yield
@@ -241,3 +242,30 @@ def test_a_ray_collection_is_the_local_one_bit_for_bit(tmp_path: Path) -> None:
     collect(tmp_path / "mixed", **{**small, "episodes": 2})
     collect(tmp_path / "mixed", ray=True, resume=True, **small)
     assert _files(tmp_path / "mixed") == _files(tmp_path / "local")
+
+
+def test_cli_collect_and_a_finished_run_on_ray(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = ["collect", "--out", str(tmp_path / "d"), "--episodes", "2", "--horizon", "20"]
+    assert cli.main([*data, "--no-progress", "--ray"]) == 0
+    assert "2 episodes, 40 frames" in capsys.readouterr().out
+    run = ["evaluate", "expert", "--quick", "--horizon", "20", "--out", str(tmp_path / "r")]
+    assert cli.main([*run, "--no-progress", "--ray"]) == 0
+    assert "on Ray (this process's Ray): 2 workers of 1 CPU" in capsys.readouterr().out
+    # Nothing left to run: no workers start, the summary is rebuilt as locally.
+    assert cli.main([*run, "--no-progress", "--ray", "--resume"]) == 0
+    assert "12/12 episodes" in capsys.readouterr().out
+
+
+def test_an_address_where_no_cluster_runs_is_exit_2_at_once(tmp_path: Path) -> None:
+    # In a fresh process: this one's Ray (the module's cluster) would be used whatever the address.
+    argv = ["evaluate", "expert", "--quick", "--out", str(tmp_path), "--ray", "127.0.0.1:1"]
+    t0 = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-m", "uavtrack", *argv], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 2, done.stderr
+    assert "cannot connect to the Ray cluster at '127.0.0.1:1'" in done.stderr
+    assert "ray start --head" in done.stderr
+    assert time.monotonic() - t0 < 60

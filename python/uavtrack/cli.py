@@ -276,7 +276,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             f"batch {t['batch']})"
         )
     on_ray = t.get("ray")
-    if on_ray:
+    if on_ray and t.get("episodes"):
         print(
             f"on Ray ({on_ray['address']}): {on_ray['workers']} workers of "
             f"{on_ray['cpus_per_worker']} CPU, {on_ray['worker_deaths']} lost workers, "

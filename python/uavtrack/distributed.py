@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import socket
 import tempfile
 import time
 import traceback
@@ -283,8 +284,10 @@ class RaySession:
         try:
             if config.address is None:
                 cpus = config.num_cpus or os.cpu_count() or 1
-                self.ray.init(num_cpus=cpus, **_INIT)
+                # "local": a new cluster even where one runs (`ray start`) or RAY_ADDRESS is set.
+                self.ray.init(address="local", num_cpus=cpus, **_INIT)
             else:
+                _reachable(config.address)
                 self.ray.init(address=config.address, **_INIT)
         except (ConnectionError, RuntimeError, ValueError) as e:
             raise InvalidParameterError(
@@ -486,6 +489,21 @@ class RaySession:
             return [r for part in out for r in part]
 
         return record, n
+
+
+def _reachable(address: str, timeout: float = 5.0) -> None:
+    """Fails fast on a ``HOST:PORT`` nothing listens on (Ray itself retries for minutes).
+
+    Raises:
+        ConnectionError: no connection to `address` within `timeout` seconds.
+    """
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return  # "auto", "ray://..." and the like: Ray's own checks
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise ConnectionError(f"nothing answers at {address} ({e.strerror or e})") from e
 
 
 def _keys(chunks: Sequence[Sequence[Episode]]) -> Callable[[int], str]:

@@ -459,8 +459,10 @@ def evaluate(
         if overwrite:
             _clear_run(run_dir)
         finished = _open_run(run_dir, config, resume)
+        done_keys = {e["key"] for e in finished}
+        todo = [e for e in episodes if e.key not in done_keys]
         stream = None
-        if ray_config is not None:  # connected once the folder is known to be usable
+        if ray_config is not None and todo:  # connected once the folder is known to be usable
             from .distributed import RaySession
 
             session = stack.enter_context(RaySession(ray_config))
@@ -473,8 +475,6 @@ def evaluate(
                 device=device,
             )
         write_json(run_dir / RUN, config)
-        done_keys = {e["key"] for e in finished}
-        todo = [e for e in episodes if e.key not in done_keys]
         throughput: dict[str, Any] = {}
         try:
             throughput = _execute(
