@@ -196,6 +196,7 @@ def test_an_unpicklable_python_policy_is_a_clear_error(tmp_path: Path) -> None:
     policy.lock = threading.Lock()  # type: ignore[attr-defined]
     with pytest.raises(InvalidParameterError, match="cannot be pickled"):
         uavtrack.evaluate(policy, out=tmp_path, ray=True, **SUITE)
+    assert not list(tmp_path.rglob("*.json*"))  # refused before anything is written
 
 
 def _cut(run_dir: Path, keep: int) -> None:

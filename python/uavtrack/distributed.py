@@ -230,7 +230,7 @@ class Worker:
 # --- the driver side -------------------------------------------------------------------------
 
 
-def ship_policy(ray: ModuleType, source: Any, loaded: Policy) -> tuple[str, str, Any]:
+def ship_policy(ray: ModuleType, loaded: Policy) -> tuple[str, str, Any]:
     """``(kind, name, object ref)`` of a policy for the workers, through the object store.
 
     Raises:
@@ -277,6 +277,7 @@ class RaySession:
         self.stats: dict[str, Any] = {"workers": 0, "worker_deaths": 0, "retried_chunks": 0}
         self.slots: list[_Slot] = []
         self._t_start = time.perf_counter()
+        self._shipped: tuple[str, str, Any] | None = None
         if self.ray.is_initialized():
             self.stats["address"] = "this process's Ray"
             _ACTIVE.append(self)
@@ -321,6 +322,15 @@ class RaySession:
             except Exception:  # noqa: BLE001 - already gone
                 pass
         self.slots = []
+
+    def ship(self, policy: Policy) -> tuple[str, str, Any]:
+        """Puts `policy` into the object store for the workers (see :func:`ship_policy`).
+
+        Raises:
+            InvalidParameterError: a Python policy that cannot be pickled.
+        """
+        self._shipped = ship_policy(self.ray, policy)
+        return self._shipped
 
     def worker_pids(self) -> list[int | None]:
         """The process ids of this session's workers (as last reported)."""
@@ -383,11 +393,12 @@ class RaySession:
             if ref in probes:
                 k = probes.pop(ref)
                 try:
-                    self.slots[k].pid = ray.get(ref)
+                    pid = ray.get(ref)
                     idle.append(k)
-                    # Until the last worker answered first: start-up (processes, policy load).
-                    self.stats.setdefault("ready_s", [])
-                    self.stats["ready_s"].append(round(time.perf_counter() - self._t_start, 3))
+                    if self.slots[k].pid is None:  # its start-up: process, imports, policy
+                        ready = round(time.perf_counter() - self._t_start, 3)
+                        self.stats.setdefault("ready_s", []).append(ready)
+                    self.slots[k].pid = pid
                 except lost as e:
                     dead.append(_first_line(e))
                 except ray.exceptions.RayTaskError as e:  # the policy failed to load there
@@ -435,7 +446,7 @@ class RaySession:
             return
         chunk = self.config.chunk or 2 * batch
         chunks = [list(todo[i : i + chunk]) for i in range(0, len(todo), chunk)]
-        kind, name, payload = ship_policy(self.ray, policy, policy)
+        kind, name, payload = self._shipped or self.ship(policy)
         # --threads N reserves N CPUs per worker: its onnxruntime and worlds get them.
         per_worker = threads or self.config.cpus_per_worker
         self.start_workers(

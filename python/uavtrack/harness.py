@@ -466,6 +466,7 @@ def evaluate(
             from .distributed import RaySession
 
             session = stack.enter_context(RaySession(ray_config))
+            session.ship(loaded)  # a policy that cannot be pickled is refused here
             stream = functools.partial(
                 session.evaluate_stream,
                 loaded,
