@@ -21,7 +21,11 @@ import uavtrack  # noqa: E402
 from uavtrack import cli  # noqa: E402
 from uavtrack.data import collect  # noqa: E402
 from uavtrack.distributed import RayConfig, active_sessions  # noqa: E402
-from uavtrack.errors import InvalidParameterError, PolicyRuntimeError  # noqa: E402
+from uavtrack.errors import (  # noqa: E402
+    InvalidParameterError,
+    PolicyRuntimeError,
+    WorkerLostError,
+)
 from uavtrack.policy import PolicyBatch, PolicyInputs  # noqa: E402
 from uavtrack.testing import broken_policy, velocity_policy  # noqa: E402
 
@@ -101,11 +105,16 @@ class Expert:
     name = "py-expert"
     inputs = PolicyInputs(images=False, privileged=True)
 
-    def __init__(self, fail_key: str | None = None, sleep: float = 0.0) -> None:
+    def __init__(
+        self, fail_key: str | None = None, sleep: float = 0.0, kill_key: str | None = None
+    ) -> None:
         self.fail_key = fail_key
         self.sleep = sleep
+        self.kill_key = kill_key
 
     def run(self, batch: PolicyBatch) -> tuple[np.ndarray, None]:
+        if self.kill_key in batch.keys:
+            os.kill(os.getpid(), signal.SIGKILL)  # this worker dies on this episode, always
         if self.fail_key in batch.keys and int(batch.steps.max()) >= 5:
             raise PolicyRuntimeError("policy 'py-expert' broke on purpose")
         if self.sleep:
@@ -151,6 +160,23 @@ def test_a_worker_killed_mid_run_loses_and_duplicates_no_episode(
     # Every episode exactly once, and each the same as in the local run of the expert.
     assert _by_key(tmp_path / "r") == _by_key(local_runs["expert"])
     assert not active_sessions()
+
+
+def test_an_episode_that_keeps_killing_its_worker_stops_the_run_after_the_bound(
+    tmp_path: Path, local_runs: dict[str, Path]
+) -> None:
+    keys = list(_by_key(local_runs["expert"]))
+    policy = Expert(kill_key=keys[3])
+    config = RayConfig(chunk=1, max_retries=1)
+    with pytest.raises(WorkerLostError, match=f"episode {keys[3]} lost its Ray worker 2 times"):
+        uavtrack.evaluate(policy, out=tmp_path, run="r", ray=config, **SUITE)
+    kept = _by_key(tmp_path / "r")
+    assert keys[3] not in kept
+    expected = _by_key(local_runs["expert"])
+    assert kept == {k: expected[k] for k in kept}
+    # The rest runs locally on resume (the policy without its kill switch).
+    uavtrack.evaluate(Expert(), out=tmp_path, run="r", resume=True, **SUITE)
+    assert _by_key(tmp_path / "r") == expected
 
 
 def test_a_policy_that_raises_on_a_worker_stops_the_run_as_locally(
