@@ -103,6 +103,7 @@ def main() -> int:
     import ray
 
     results: dict[str, dict[str, dict[str, Any]]] = {}
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         for name, (policy, kw) in WORKLOADS.items():
@@ -124,7 +125,7 @@ def main() -> int:
         finally:
             ray.shutdown()
         driver = {name: _driver_cost(out / f"{name}-l1", out) for name in WORKLOADS}
-    lines = _report(results, over, driver, cluster_start)
+    lines = _report(results, over, driver, cluster_start, load)
     write_section("ray", "\n".join(lines))
     print("\n".join(lines))
     return 0
@@ -135,14 +136,16 @@ def _report(
     over: dict[str, float],
     driver: dict[str, float],
     cluster_start: float,
+    load: float,
 ) -> list[str]:
     ms = 1e3
     lines = [
         "## Scale out with Ray (`python benchmarks/ray_bench.py`)",
         "",
-        f"Measured {date.today()}, one run, on this machine's {os.cpu_count()} cores (shared "
-        "with other work: the figures vary between runs): each workload locally, then on a "
-        f"new local Ray cluster of {CPUS} CPUs (`ray.init(num_cpus={CPUS})`, 2 worker actors "
+        f"Measured {date.today()}, one run, on this machine's {os.cpu_count()} cores, shared "
+        f"with other work (load average {load:.1f} at the start: the figures vary between "
+        "runs): each workload locally, then on a "
+        f"new local Ray cluster of {CPUS} CPUs (`ray.init(num_cpus={CPUS})`, {CPUS} worker actors "
         "of 1 CPU each) on the same machine, `uavtrack.evaluate(..., ray=True)`. The time is "
         "the whole evaluation as the run folder records it (`summary.json` throughput), the "
         "workers' start-up included, the cluster's own start "
@@ -204,7 +207,9 @@ def _report(
         "",
         f"On this machine the Ray cluster and a local run share the same {os.cpu_count()} "
         "cores, so Ray can at best match local batch 8 (which already steps worlds on both) "
-        "and double local batch 1; the gain is the machines a cluster adds "
+        "and double local batch 1; a chunk is 2 x batch episodes, so 24 episodes at batch 8 "
+        "are 2 chunks of 16 and 8, one per worker, and the second worker idles half the run. "
+        "The gain is the machines a cluster adds "
         "(`ray start --head` here, `ray start --address=HEAD:6379` on each other machine, "
         "then `uavtrack evaluate MODEL --ray auto`).",
     ]
