@@ -114,6 +114,14 @@ class DatasetWriteError(UavTrackError, RuntimeError):
     """
 
 
+class DatasetReadError(UavTrackError, ValueError):
+    """A folder that cannot be read as a dataset.
+
+    Not a dataset, another format version, a missing or inconsistent file; the message names
+    the path and what was expected.
+    """
+
+
 class InternalError(UavTrackError, RuntimeError):
     """A bug inside uavtrack's core, caught before it could crash Python."""
 
@@ -122,6 +130,7 @@ __all__ = [
     "DamagedRunError",
     "DatasetExistsError",
     "DatasetMismatchError",
+    "DatasetReadError",
     "DatasetWriteError",
     "DamagedRunWarning",
     "EpisodeNotRunningError",

@@ -3,6 +3,7 @@
 ``uavtrack collect --out DIR`` (or :func:`collect`) records episodes of the built-in experts
 in the Rust core and writes them through one :class:`EpisodeWriter` per format; every
 collected episode can be replayed from its spec bit for bit (:func:`replay`).
+:class:`LeRobotReader` serves a collected dataset to training (numpy, pyarrow, PyAV).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from .collect import (
 )
 from .episode import SOURCES, EpisodeWriter, RecordedEpisode, Staged, record_episodes
 from .lerobot import LeRobotWriter
+from .reader import LeRobotReader, open_dataset
 
 __all__ = [
     "COLLECT_META",
@@ -31,12 +33,14 @@ __all__ = [
     "WRITERS",
     "CollectConfig",
     "EpisodeWriter",
+    "LeRobotReader",
     "LeRobotWriter",
     "RecordedEpisode",
     "Staged",
     "collect",
     "episode_source",
     "make_config",
+    "open_dataset",
     "parse_mix",
     "plan_episodes",
     "record_episodes",
