@@ -282,14 +282,19 @@ class LeRobotReader:
             uint8 [4, H, W, 3], frames t-3 .. t (black before the episode's first frame), and
             bool [4], True for a black (padding) frame.
         """
-        j = self._row(i)
+        images = np.empty((HISTORY_FRAMES, *self.frame_shape), dtype=np.uint8)
+        is_pad = np.empty(HISTORY_FRAMES, dtype=bool)
+        self._fill(self._row(i), images, is_pad)
+        return images, is_pad
+
+    def _fill(self, j: int, images: np.ndarray, is_pad: np.ndarray) -> None:
+        """Writes row `j`'s history into `images` and its padding mask into `is_pad`."""
         k, t = int(self.row_episode[j]), int(self.row_frame[j])
-        images = np.zeros((HISTORY_FRAMES, *self.frame_shape), dtype=np.uint8)
         lo = max(0, t - HISTORY_FRAMES + 1)
         pad = HISTORY_FRAMES - (t - lo + 1)
+        images[:pad] = 0
         images[pad:] = self.frames.window(k, lo, t)
-        is_pad = np.arange(HISTORY_FRAMES) < pad
-        return images, is_pad
+        is_pad[:] = np.arange(HISTORY_FRAMES) < pad
 
     def __getitem__(self, i: int) -> dict[str, Any]:
         """Global row `i` as a sample.
@@ -318,10 +323,10 @@ class LeRobotReader:
         """
         rows = [self._row(int(i)) for i in np.asarray(indices).reshape(-1)]
         b = len(rows)
-        images = np.zeros((b, HISTORY_FRAMES, *self.frame_shape), dtype=np.uint8)
-        is_pad = np.zeros((b, HISTORY_FRAMES), dtype=bool)
+        images = np.empty((b, HISTORY_FRAMES, *self.frame_shape), dtype=np.uint8)
+        is_pad = np.empty((b, HISTORY_FRAMES), dtype=bool)
         for n, j in enumerate(rows):
-            images[n], is_pad[n] = self.history(j)
+            self._fill(j, images[n], is_pad[n])
         idx = np.asarray(rows, dtype=np.int64)
         out: dict[str, Any] = {"images": images, "image_is_pad": is_pad}
         for key, col in self.columns.items():
