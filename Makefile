@@ -1,7 +1,7 @@
 # uavtrack developer tasks. `make help` lists them.
 PYTHON ?= python3
 
-.PHONY: help install test test-fast test-rust test-python bench lint fmt run clean
+.PHONY: help install test test-fast test-rust test-python bench lint fmt run clean verify-lerobot
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "} {printf "  %-12s %s\n", $$1, $$2}'
@@ -25,18 +25,19 @@ bench: ## criterion, renderer vs PyBullet, evaluation harness, collection; writt
 	$(PYTHON) benchmarks/render_bench.py
 	$(PYTHON) benchmarks/harness_bench.py
 	$(PYTHON) benchmarks/collect_bench.py
+	$(PYTHON) benchmarks/reader_bench.py
 
 lint: ## rustfmt, clippy (warnings are errors), ruff, mypy, stubtest (needs the built extension)
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
-	$(PYTHON) -m ruff check python tests benchmarks docs
-	$(PYTHON) -m ruff format --check python tests benchmarks docs
+	$(PYTHON) -m ruff check python tests benchmarks docs scripts
+	$(PYTHON) -m ruff format --check python tests benchmarks docs scripts
 	$(PYTHON) -m mypy python/uavtrack
 	$(PYTHON) -m mypy.stubtest uavtrack._core
 
 fmt: ## format Rust and Python sources
 	cargo fmt --all
-	$(PYTHON) -m ruff format python tests benchmarks docs
+	$(PYTHON) -m ruff format python tests benchmarks docs scripts
 
 run: ## the main job: expert and hover baselines on all towns
 	uavtrack run-expert --episodes-per-cell 20
@@ -44,3 +45,16 @@ run: ## the main job: expert and hover baselines on all towns
 clean: ## remove build outputs
 	cargo clean
 	rm -rf dist build results
+
+# lerobot 0.3.3 (and torch, several GB) only ever in this throwaway venv, reused between runs.
+VERIFY_VENV ?= build/verify-lerobot-venv
+VERIFY_WHEEL := build/verify-lerobot-wheel
+
+verify-lerobot: ## slow: lerobot 0.3.3 (own venv) loads a small collection, checked against our reader
+	test -x $(VERIFY_VENV)/bin/python || $(PYTHON) -m venv $(VERIFY_VENV)
+	$(VERIFY_VENV)/bin/python -m pip install -q lerobot==0.3.3
+	rm -rf $(VERIFY_WHEEL)
+	$(PYTHON) -m pip wheel -q --no-deps -w $(VERIFY_WHEEL) .
+	$(VERIFY_VENV)/bin/python -m pip install -q --force-reinstall --no-deps $(VERIFY_WHEEL)/uavtrack-*.whl
+	$(VERIFY_VENV)/bin/python -m pip install -q $(VERIFY_WHEEL)/uavtrack-*.whl
+	HF_HUB_OFFLINE=1 $(VERIFY_VENV)/bin/python scripts/verify_lerobot.py --out build/verify-lerobot-ds

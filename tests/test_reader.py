@@ -8,10 +8,12 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 from uavtrack.data import LeRobotReader, collect, open_dataset, replay
 from uavtrack.data import lerobot as lr
+from uavtrack.data.reader import _to_numpy
 from uavtrack.data.video import decode_mp4, encode_mp4
 from uavtrack.env import TrackingEnv
 from uavtrack.errors import DatasetReadError
@@ -169,6 +171,31 @@ def test_bad_indices(reader: LeRobotReader) -> None:
     with pytest.raises(TypeError):
         reader[1.0]  # type: ignore[index]
     assert reader[-1]["index"] == len(reader) - 1
+
+
+class _Array2D(pa.ExtensionType):
+    """Stands in for ``datasets``' Array2D extension type, registered where it is imported."""
+
+    def __init__(self) -> None:
+        super().__init__(pa.list_(pa.list_(pa.float32())), "test.Array2D")
+
+    def __arrow_ext_serialize__(self) -> bytes:
+        return b""
+
+    @classmethod
+    def __arrow_ext_deserialize__(cls, storage_type: pa.DataType, serialized: bytes) -> _Array2D:
+        return cls()
+
+
+def test_columns_of_an_extension_type_read_as_their_storage() -> None:
+    values = np.arange(2 * 25 * 4, dtype=np.float32).reshape(2, 25, 4)
+    storage = pa.array(values.tolist(), type=pa.list_(pa.list_(pa.float32())))
+    col = pa.chunked_array([pa.ExtensionArray.from_storage(_Array2D(), storage)])
+    got = _to_numpy(col, "float32", (25, 4), "test")
+    assert got.dtype == np.float32 and np.array_equal(got, values)
+    ragged = pa.array([[[1.0]] * 25] * 2, type=pa.list_(pa.list_(pa.float32())))
+    with pytest.raises(DatasetReadError, match="rows not all of shape"):
+        _to_numpy(pa.chunked_array([ragged]), "float32", (25, 4), "test")
 
 
 def _copy(ds: Path, tmp_path: Path) -> Path:

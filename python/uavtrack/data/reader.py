@@ -72,6 +72,10 @@ def _jsonl(path: Path) -> list[dict[str, Any]]:
 def _to_numpy(col: pa.ChunkedArray, dtype: str, shape: tuple[int, ...], where: str) -> np.ndarray:
     """A column as one numpy array [rows, *shape] (fixed-size or nested lists flattened)."""
     arr: Any = col.combine_chunks() if col.num_chunks != 1 else col.chunk(0)
+    if isinstance(arr, pa.ExtensionArray):
+        # Where `datasets` is imported (lerobot's environment), it registers its ArrayND
+        # extension types and pyarrow reads the Array2D columns as those: use their storage.
+        arr = arr.storage
     rows = len(arr)
     for n in shape:
         if not (pa.types.is_list(arr.type) or pa.types.is_fixed_size_list(arr.type)):
