@@ -22,6 +22,7 @@ from .collect import (
     replay,
 )
 from .episode import SOURCES, EpisodeWriter, RecordedEpisode, Staged, record_episodes
+from .hdf5 import Hdf5Writer
 from .lerobot import LeRobotWriter
 from .reader import LeRobotReader, open_dataset
 
@@ -33,6 +34,7 @@ __all__ = [
     "WRITERS",
     "CollectConfig",
     "EpisodeWriter",
+    "Hdf5Writer",
     "LeRobotReader",
     "LeRobotWriter",
     "RecordedEpisode",
