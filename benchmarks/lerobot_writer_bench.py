@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -39,6 +40,12 @@ ROOT = Path(__file__).resolve().parent.parent
 VENV_PYTHON = ROOT / "build/verify-lerobot-venv/bin/python"
 ARRAYS = ("frames", "state", "action", "plan", "target_pose", "uav_pose", "tracked")
 CAMERA = "observation.images.cam_high"
+
+
+def _cpu() -> float:
+    """CPU seconds of this process so far (all its threads, user and system)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def _dir_bytes(root: Path, suffix: str) -> int:
@@ -66,7 +73,7 @@ def lerobot_child(src: Path, out: Path, codec: str, image_threads: int) -> None:
     episodes = []
     for k in range(len(meta["instructions"])):
         episodes.append({a: np.load(src / f"{k}_{a}.npy") for a in ARRAYS})
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     ds = LeRobotDataset.create(
         "uavtrack/bench", fps=5, features=features, root=out, image_writer_threads=image_threads
     )
@@ -88,12 +95,13 @@ def lerobot_child(src: Path, out: Path, codec: str, image_threads: int) -> None:
             frames += 1
         ds.save_episode()
     ds.stop_image_writer()
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, _cpu() - c0
     info = json.loads((out / "meta/info.json").read_text())
     print(
         json.dumps(
             {
                 "seconds": seconds,
+                "cpu": cpu,
                 "frames": frames,
                 "video": info["features"][CAMERA].get("info", {}),
                 "video_bytes": _dir_bytes(out, ".mp4"),
@@ -105,11 +113,11 @@ def lerobot_child(src: Path, out: Path, codec: str, image_threads: int) -> None:
 # ---- our side ------------------------------------------------------------------------------
 
 
-def ours(episodes: list[Any], out: Path, workers: int) -> float:
-    """Seconds to write `episodes` with LeRobotWriter as collect drives it."""
+def ours(episodes: list[Any], out: Path, workers: int) -> tuple[float, float]:
+    """(wall, CPU) seconds to write `episodes` with LeRobotWriter as collect drives it."""
     from uavtrack.data import LeRobotWriter
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu()
     w = LeRobotWriter()
     w.open(out, 0)
     with ThreadPoolExecutor(workers) as pool:
@@ -117,7 +125,7 @@ def ours(episodes: list[Any], out: Path, workers: int) -> float:
         for j in jobs:
             w.commit(j.result())
     w.close()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _cpu() - c0
 
 
 def main() -> int:
@@ -172,6 +180,7 @@ def main() -> int:
         codec_ours = "H.264 (libx264 " + ", ".join(f"{k}={v}" for k, v in VIDEO_OPTIONS.items())
         codec_ours += ", 1 thread per episode)"
         runs: dict[str, list[float]] = {}
+        cpus: dict[str, list[float]] = {}
         video: dict[str, tuple[int, str]] = {}
         configs = [("ours", 1, ""), ("ours", cores, "")] + [
             ("lerobot", threads, codec)
@@ -182,7 +191,7 @@ def main() -> int:
                 out = t / f"{side}-{threads}-{codec}-{rep}"
                 if side == "ours":
                     name = f"uavtrack `LeRobotWriter`, {threads} thread{'s' * (threads > 1)}"
-                    s = ours(episodes, out, threads)
+                    s, cpu = ours(episodes, out, threads)
                     video[name] = (_dir_bytes(out, ".mp4"), codec_ours)
                 else:
                     what = "its default codec" if codec == "libsvtav1" else "h264 swapped in"
@@ -195,7 +204,7 @@ def main() -> int:
                     p = subprocess.run(cmd, check=True, capture_output=True, text=True)
                     r = json.loads(p.stdout.strip().splitlines()[-1])
                     assert r["frames"] == frames
-                    s = r["seconds"]
+                    s, cpu = r["seconds"], r["cpu"]
                     v = r["video"]
                     video[name] = (
                         r["video_bytes"],
@@ -204,44 +213,59 @@ def main() -> int:
                         "first)",
                     )
                 runs.setdefault(name, []).append(s)
+                cpus.setdefault(name, []).append(cpu)
                 if rep == 0:
                     LeRobotReader(out)[frames - 1]  # every dataset written reads back
                 shutil.rmtree(out)
         results = [(name, float(np.median(v)), min(v), max(v)) for name, v in runs.items()]
-    rate = {name: frames / s for name, s, _, _ in results}
-    ours1 = rate[results[0][0]]
-    oursn = rate[results[1][0]]
-    lero = rate[results[2][0]]
+        cpu_s = {name: float(np.median(v)) for name, v in cpus.items()}
+    names = [r[0] for r in results]
+    best = {name: lo for name, _, lo, _ in results}
+    med = {name: m for name, m, _, _ in results}
+    o1, on, lero = names[0], names[1], names[2]
+
+    def ratio(d: dict[str, float], a: str, b: str) -> float:
+        return d[b] / d[a]
+
     lines = [
         "## LeRobot writer: ours vs lerobot's (`python benchmarks/lerobot_writer_bench.py`)",
         "",
-        f"Measured {date.today().isoformat()} on {cores} cores (shared with other jobs), one "
-        f"run of {args.repeats} interleaved repeats of each writer (the median is shown): "
-        f"{args.episodes} "
-        f"episodes at the 500-step horizon ({frames:,} frames, 224x224) recorded once by the "
-        "core (not timed), then written as a LeRobot v2.1 dataset each way from the same "
-        "arrays in memory until the dataset is complete on disk: video, parquet, statistics "
-        "and metadata. Ours is `collect`'s writer path without the recording; lerobot's runs "
-        "in its own venv (lerobot 0.3.3, PyAV from its requirements), and each dataset it "
-        "wrote was read back by `LeRobotReader`.",
+        f"Measured {date.today().isoformat()} on {cores} cores shared with other jobs "
+        f"(load average {os.getloadavg()[0]:.1f} at the end), one run of {args.repeats} "
+        f"interleaved repeats of each writer: {args.episodes} episodes at the 500-step horizon "
+        f"({frames:,} frames, 224x224) recorded once by the core (not timed), then written as "
+        "a LeRobot v2.1 dataset each way from the same arrays in memory until the dataset is "
+        "complete on disk: video, parquet, statistics and metadata. Ours is `collect`'s "
+        "writer path without the recording; lerobot's runs in its own venv (lerobot 0.3.3, "
+        "PyAV from its requirements), and each dataset it wrote was read back by "
+        "`LeRobotReader`. Wall time varies with the machine's load, so the table gives the "
+        "median and the best run, and the CPU time of the writing process (all threads), "
+        "which the load does not inflate.",
         "",
-        "| writer | frames/s | seconds (median, min-max) | video KiB/frame | ours (1 thread) "
-        "/ it | video |",
+        "| writer | frames/s (median) | frames/s (best) | frames per CPU-s | video KiB/frame "
+        "| video |",
         "|---|---:|---:|---:|---:|---|",
         *(
-            f"| {name} | {frames / s:,.0f} | {s:.1f} ({lo:.1f}-{hi:.1f}) | "
-            f"{video[name][0] / 1024 / frames:.1f} | {ours1 / (frames / s):.1f}x | "
+            f"| {name} | {frames / med[name]:,.0f} | {frames / best[name]:,.0f} | "
+            f"{frames / cpu_s[name]:,.0f} | {video[name][0] / 1024 / frames:.1f} | "
             f"{video[name][1]} |"
-            for name, s, lo, hi in results
+            for name in names
         ),
         "",
-        f"Ours on one thread is {ours1 / lero:.1f}x lerobot's default writer "
-        f"({oursn / lero:.1f}x with {cores} threads); the goal of at least 5x is "
-        + ("met." if ours1 / lero >= 5 else f"missed by {5 / (ours1 / lero):.2f}x.")
+        f"Ours on one thread against lerobot's default writer: {ratio(med, o1, lero):.1f}x in "
+        f"median wall time, {ratio(best, o1, lero):.1f}x best against best, "
+        f"{ratio(cpu_s, o1, lero):.1f}x in CPU time; with {cores} threads "
+        f"{ratio(med, on, lero):.1f}x / {ratio(best, on, lero):.1f}x (wall). The goal of at "
+        "least 5x is "
+        + (
+            "met in every measure."
+            if min(ratio(med, o1, lero), ratio(best, o1, lero), ratio(cpu_s, o1, lero)) >= 5
+            else "not met in every measure (see the ratios)."
+        )
         + " lerobot's `add_frame` writes every frame as a PNG (synchronously without an "
         "image-writer pool), `save_episode` reads them back to encode (SVT-AV1 runs its own "
-        "threads) and computes its statistics; ours encodes from memory and its encoder is "
-        "one thread per episode, so its 2-thread row gains only where a core is free.",
+        "threads) and computes its statistics; ours encodes from memory, one encoder thread "
+        "per episode, so its multi-thread row gains only where a core is free.",
     ]
     write_section("lerobot-writer", "\n".join(lines))
     print("\n".join(lines))

@@ -1,4 +1,4 @@
-"""uavtrack.data.LeRobotReader: what it serves equals what was recorded, as the harness feeds it."""
+"""The training readers: what they serve equals what was recorded, as the harness feeds it."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from uavtrack.data import LeRobotReader, collect, open_dataset, replay
+from uavtrack.data import Hdf5Reader, LeRobotReader, collect, open_dataset, replay
+from uavtrack.data import hdf5 as h5
 from uavtrack.data import lerobot as lr
 from uavtrack.data.reader import _to_numpy
 from uavtrack.data.video import decode_mp4, encode_mp4
@@ -26,7 +27,14 @@ MAE_MAX = 2.5
 @pytest.fixture(scope="module")
 def ds(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("reader") / "ds"
-    collect(out, episodes=3, horizon=HORIZON, workers=2, mix="expert=0.5,perturbed=0.5")
+    collect(
+        out,
+        episodes=3,
+        horizon=HORIZON,
+        workers=2,
+        mix="expert=0.5,perturbed=0.5",
+        formats="lerobot,hdf5",
+    )
     return out
 
 
@@ -256,3 +264,81 @@ def test_a_video_shorter_than_its_episode(ds: Path, tmp_path: Path) -> None:
         last = r.episode_rows(1)[-1]
         with pytest.raises(DatasetReadError, match=f"{lr.video_path(1)}.*frames"):
             r[last]
+
+
+# ---- HDF5: the same samples, lossless frames -----------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def hdf5(ds: Path) -> Hdf5Reader:
+    return Hdf5Reader(ds)
+
+
+def test_hdf5_rows_and_frames_equal_the_recording_bit_for_bit(
+    hdf5: Hdf5Reader, recorded: list
+) -> None:
+    assert hdf5.num_episodes == len(recorded)
+    for k, rec in enumerate(recorded):
+        b = hdf5.batch(list(hdf5.episode_rows(k)))
+        for ours, theirs in (("state", "state"), ("actions", "action"), ("plan", "plan")):
+            assert b[ours].tobytes() == rec[theirs].tobytes(), ours
+        assert b["target_pose"].tobytes() == rec["target_pose"].tobytes()
+        assert b["uav_pose"].tobytes() == rec["uav_pose"].tobytes()
+        assert (b["tracked"] == rec["tracked"].astype(bool)).all()
+        assert np.array_equal(hdf5.episode_frames(k), rec["frames"])  # lossless
+        for t in range(rec["frames"].shape[0]):
+            want = np.zeros((4, 224, 224, 3), np.uint8)
+            lo = max(0, t - 3)
+            want[4 - (t - lo + 1) :] = rec["frames"][lo : t + 1]
+            assert np.array_equal(b["images"][t], want), (k, t)
+
+
+def test_hdf5_history_equals_the_files_own_history_datasets(ds: Path, hdf5: Hdf5Reader) -> None:
+    import h5py
+
+    with h5py.File(h5.episode_path(ds, 2), "r") as f:
+        imgs = f["Observations/Images"]
+        lags = [imgs[f"frame(i-{lag})"][()] for lag in (3, 2, 1)] + [imgs["cam_high"][()]]
+    for t, i in enumerate(hdf5.episode_rows(2)):
+        s = hdf5[i]
+        for j in range(4):
+            assert np.array_equal(s["images"][j], lags[j][t]), (t, j)
+
+
+def test_both_formats_serve_the_same_samples(reader: LeRobotReader, hdf5: Hdf5Reader) -> None:
+    assert len(reader) == len(hdf5) and reader.tasks == hdf5.tasks
+    for i in range(len(reader)):
+        a, b = reader[i], hdf5[i]
+        assert a.keys() == b.keys()
+        for key in a:
+            if key == "images":  # the video is lossy, the HDF5 file is not
+                err = np.abs(a[key].astype(np.int16) - b[key].astype(np.int16))
+                assert err.mean() < MAE_MAX
+                assert not a[key][a["image_is_pad"]].any() and not b[key][b["image_is_pad"]].any()
+            else:
+                assert np.array_equal(a[key], b[key]), (i, key)
+
+
+def test_open_dataset_picks_the_format(ds: Path, tmp_path: Path) -> None:
+    assert isinstance(open_dataset(ds), LeRobotReader)
+    assert isinstance(open_dataset(ds, format="hdf5"), Hdf5Reader)
+    only = tmp_path / "only-hdf5"
+    shutil.copytree(ds / h5.FOLDER, only / h5.FOLDER)
+    assert isinstance(open_dataset(only), Hdf5Reader)
+    with pytest.raises(ValueError, match="format 'csv'"):
+        open_dataset(ds, format="csv")
+
+
+def test_hdf5_errors_name_the_file(ds: Path, tmp_path: Path) -> None:
+    with pytest.raises(DatasetReadError, match=r"hdf5/episode_0\.hdf5 is missing"):
+        Hdf5Reader(tmp_path)
+    out = tmp_path / "c"
+    shutil.copytree(ds / h5.FOLDER, out / h5.FOLDER)
+    (out / h5.FOLDER / "episode_1.hdf5").unlink()  # episodes 0 .. k-1 with files: only 0
+    assert Hdf5Reader(out).num_episodes == 1
+    import h5py
+
+    with h5py.File(h5.episode_path(out, 0), "a") as f:
+        f.attrs["schema"] = "other/9"
+    with pytest.raises(DatasetReadError, match="schema 'other/9'"):
+        Hdf5Reader(out)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,9 +32,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..errors import DatasetReadError
-from ..protocol import CHUNK_LEN, HISTORY_FRAMES
+from ..protocol import CHUNK_LEN
 from . import lerobot as lr
 from .frames import FrameSource, Mode
+from .samples import SampleReader
 
 # Sample key -> (parquet column, dtype, shape of one row).
 COLUMNS: dict[str, tuple[str, str, tuple[int, ...]]] = {
@@ -95,7 +95,7 @@ def _to_numpy(col: pa.ChunkedArray, dtype: str, shape: tuple[int, ...], where: s
     return values.astype(dtype, copy=False).reshape((rows, *shape))
 
 
-class LeRobotReader:
+class LeRobotReader(SampleReader):
     """Random access to a LeRobot v2.1 dataset's rows as training samples.
 
     ``len(reader)`` is the number of rows (frames) of the dataset; ``reader[i]`` is global
@@ -154,13 +154,11 @@ class LeRobotReader:
                 f"{self.root}: the parquet files hold {n} rows, meta/info.json says "
                 f"total_frames {self.info['total_frames']}"
             )
-        self.starts = np.concatenate([[0], np.cumsum(self.lengths)]).astype(np.int64)
-        self.row_episode = self.columns["episode_index"]
-        self.row_frame = self.columns["frame_index"]
         paths = [self._file("video_path", k, camera) for k in range(n_ep)]
-        self.frames = FrameSource(
+        self.frames: FrameSource = FrameSource(
             paths, self.lengths, self.fps, self.frame_shape, video_mode, cache_bytes
         )
+        self._setup()
 
     # ---- opening -------------------------------------------------------------------------
 
@@ -256,109 +254,6 @@ class LeRobotReader:
             )
         return cols
 
-    # ---- access --------------------------------------------------------------------------
-
-    def __len__(self) -> int:
-        return int(self.starts[-1])
-
-    @property
-    def num_episodes(self) -> int:
-        """The number of (committed) episodes."""
-        return len(self.lengths)
-
-    def episode_rows(self, k: int) -> range:
-        """The global rows of episode `k`."""
-        return range(int(self.starts[k]), int(self.starts[k + 1]))
-
-    def _row(self, i: int) -> int:
-        n = len(self)
-        if isinstance(i, bool) or not isinstance(i, int | np.integer):
-            raise TypeError(f"row index {i!r}; expected an int")
-        j = int(i) + n if i < 0 else int(i)
-        if not 0 <= j < n:
-            raise IndexError(f"row {i} of a dataset of {n} rows")
-        return j
-
-    def history(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Row `i`'s 4-frame history and its padding mask.
-
-        Returns:
-            uint8 [4, H, W, 3], frames t-3 .. t (black before the episode's first frame), and
-            bool [4], True for a black (padding) frame.
-        """
-        images = np.empty((HISTORY_FRAMES, *self.frame_shape), dtype=np.uint8)
-        is_pad = np.empty(HISTORY_FRAMES, dtype=bool)
-        self._fill(self._row(i), images, is_pad)
-        return images, is_pad
-
-    def _fill(self, j: int, images: np.ndarray, is_pad: np.ndarray) -> None:
-        """Writes row `j`'s history into `images` and its padding mask into `is_pad`."""
-        k, t = int(self.row_episode[j]), int(self.row_frame[j])
-        lo = max(0, t - HISTORY_FRAMES + 1)
-        pad = HISTORY_FRAMES - (t - lo + 1)
-        images[:pad] = 0
-        images[pad:] = self.frames.window(k, lo, t)
-        is_pad[:] = np.arange(HISTORY_FRAMES) < pad
-
-    def __getitem__(self, i: int) -> dict[str, Any]:
-        """Global row `i` as a sample.
-
-        Returns:
-            ``images`` uint8 [4, H, W, 3] (frames t-3 .. t, black before the episode),
-            ``image_is_pad`` bool [4], ``state`` float32 [4] (S_t), ``actions`` float32
-            [25, 4] (the executed chunk), ``plan`` float32 [25, 4] (the continuous plan, if
-            the dataset has it), ``target_pose`` float32 [4] (P_t), ``uav_pose`` float32 [4],
-            ``tracked`` bool, ``instruction`` str, and the ints ``episode_index``,
-            ``frame_index``, ``index``, ``task_index`` (``timestamp`` a float).
-        """
-        j = self._row(i)
-        images, is_pad = self.history(j)
-        out: dict[str, Any] = {"images": images, "image_is_pad": is_pad}
-        for key, col in self.columns.items():
-            v = col[j]
-            out[key] = v.copy() if v.ndim else v.item()
-        out["instruction"] = self.tasks[int(self.columns["task_index"][j])]
-        return out
-
-    def batch(self, indices: Sequence[int] | np.ndarray) -> dict[str, Any]:
-        """Rows `indices` stacked: ``images`` uint8 [B, 4, H, W, 3], ``state`` [B, 4], ...
-
-        ``instruction`` is a list of B strings; the other keys are arrays with a leading B.
-        """
-        rows = [self._row(int(i)) for i in np.asarray(indices).reshape(-1)]
-        b = len(rows)
-        images = np.empty((b, HISTORY_FRAMES, *self.frame_shape), dtype=np.uint8)
-        is_pad = np.empty((b, HISTORY_FRAMES), dtype=bool)
-        for n, j in enumerate(rows):
-            self._fill(j, images[n], is_pad[n])
-        idx = np.asarray(rows, dtype=np.int64)
-        out: dict[str, Any] = {"images": images, "image_is_pad": is_pad}
-        for key, col in self.columns.items():
-            out[key] = col[idx]
-        out["instruction"] = [self.tasks[int(t)] for t in self.columns["task_index"][idx]]
-        return out
-
-    def sample(self, batch_size: int, rng: np.random.Generator | None = None) -> dict[str, Any]:
-        """A batch of `batch_size` rows drawn uniformly with replacement (see :meth:`batch`)."""
-        g = np.random.default_rng() if rng is None else rng
-        return self.batch(g.integers(0, len(self), size=int(batch_size)))
-
-    def episode_frames(self, k: int) -> np.ndarray:
-        """Every frame of episode `k` as decoded, uint8 [T, H, W, 3]."""
-        if not 0 <= k < self.num_episodes:
-            raise IndexError(f"episode {k} of {self.num_episodes}")
-        return self.frames.episode(k)
-
-    def close(self) -> None:
-        """Closes the open videos and frees the decoded frames."""
-        self.frames.close()
-
-    def __enter__(self) -> LeRobotReader:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     def __repr__(self) -> str:
         return (
             f"LeRobotReader({str(self.root)!r}: {self.num_episodes} episodes, {len(self)} rows, "
@@ -366,6 +261,30 @@ class LeRobotReader:
         )
 
 
-def open_dataset(root: str | os.PathLike[str], **kwargs: Any) -> LeRobotReader:
-    """Opens a collected dataset for training (:class:`LeRobotReader`)."""
-    return LeRobotReader(root, **kwargs)
+def open_dataset(
+    root: str | os.PathLike[str], format: str | None = None, **kwargs: Any
+) -> SampleReader:
+    """Opens a collected dataset for training, LeRobot v2.1 or HDF5.
+
+    Args:
+        root: The collection folder.
+        format: ``"lerobot"`` or ``"hdf5"``; by default LeRobot where ``meta/info.json``
+            exists, else HDF5 where ``hdf5/`` does (a collection of both formats opens as
+            LeRobot).
+        **kwargs: Passed to :class:`LeRobotReader` (``video_mode``, ``cache_bytes``, ...).
+
+    Raises:
+        DatasetReadError: `root` holds neither format, or the chosen one cannot be read.
+        ValueError: an unknown `format`.
+    """
+    from .hdf5_reader import Hdf5Reader
+
+    path = Path(root)
+    if format is None:
+        format = "hdf5" if not (path / lr.INFO_PATH).exists() and (path / "hdf5").is_dir() else ""
+        format = format or "lerobot"
+    if format == "lerobot":
+        return LeRobotReader(path, **kwargs)
+    if format == "hdf5":
+        return Hdf5Reader(path)
+    raise ValueError(f"format {format!r}; expected 'lerobot' or 'hdf5'")
