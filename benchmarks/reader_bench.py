@@ -1,10 +1,10 @@
 """Training-reader benchmark: random-access samples/s of ``uavtrack.data.LeRobotReader``.
 
 Collects 20 episodes at the paper's 500-step horizon (about 10,000 frames) into a LeRobot
-v2.1 dataset, then draws uniformly random rows (each a full sample: the 4-frame history with
+v2.1 dataset and the HDF5 files beside it, then draws uniformly random rows (each a full sample: the 4-frame history with
 black padding, state, instruction, action chunk, plan, P_t) in each of the reader's video
 modes, beside the peer of one ``decode_mp4(path, [t-3 .. t])`` per sample (opening the file
-each time, as a naive data loader does). Writes its table into BENCHMARKS.md.
+each time, as a naive data loader does), and with ``Hdf5Reader``. Writes its table into BENCHMARKS.md.
 
     python benchmarks/reader_bench.py [--episodes 20] [--samples 2000]
 """
@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from sections import write_section  # noqa: E402
 
-from uavtrack.data import LeRobotReader, collect  # noqa: E402
+from uavtrack.data import Hdf5Reader, LeRobotReader, collect  # noqa: E402
 from uavtrack.data import lerobot as lr  # noqa: E402
 from uavtrack.data.video import decode_mp4  # noqa: E402
 
@@ -50,7 +50,12 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         root = args.dataset or Path(tmp) / "ds"
         if args.dataset is None:
-            collect(root, episodes=args.episodes, workers=os.cpu_count() or 1)
+            collect(
+                root,
+                episodes=args.episodes,
+                workers=os.cpu_count() or 1,
+                formats="lerobot,hdf5",
+            )
         rng = np.random.default_rng(0)
         t0 = time.perf_counter()
         default = LeRobotReader(root)
@@ -93,12 +98,17 @@ def main() -> int:
             full.batch(idx[s * b : (s + 1) * b])
         r = (args.samples // b) * b / (time.perf_counter() - t0)
         rows.append((f"`episode`, warm, `batch()` of {b}", r, "same"))
+        if (root / "hdf5").is_dir():
+            hdf5 = Hdf5Reader(root)
+            r, _ = rate(hdf5.__getitem__, idx)
+            rows.append(("`Hdf5Reader` (lossless frames, gzip chunks of one frame)", r, "-"))
         maxrss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     lines = [
         "## Training reader (`python benchmarks/reader_bench.py`)",
         "",
         f"Measured {date.today().isoformat()} on {os.cpu_count()} cores (one thread reads), "
-        f"one run: a collection of {default.num_episodes} episodes at the 500-step horizon, "
+        f"one run: a collection (LeRobot and HDF5) of {default.num_episodes} episodes at the "
+        "500-step horizon, "
         f"{n:,} rows; {args.samples:,} uniformly random rows per line, each a full sample "
         "(4-frame history with black padding, state, instruction, chunk, plan, P_t). "
         f"Opening the dataset (all parquet columns into numpy, {col_mb:.0f} MB) took "
