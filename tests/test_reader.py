@@ -142,6 +142,7 @@ def test_random_access_order_and_cache_eviction_change_nothing(
     one = LeRobotReader(ds, video_mode="episode", cache_bytes=HORIZON * 224 * 224 * 3)
     shuffled = {int(i): one[int(i)] for i in order}
     assert one.frames.decoded_episodes > reader.num_episodes
+    assert not one.episode_frames(0).flags.writeable  # the cache cannot be changed through it
     assert one.frames.cached_bytes <= HORIZON * 224 * 224 * 3
     for i in range(len(reader)):
         a, b = shuffled[i], reader[i]

@@ -172,13 +172,17 @@ class FrameSource:
         return sum(a.nbytes for a in self._decoded.values())
 
     def episode(self, k: int) -> np.ndarray:
-        """All frames of episode `k`, uint8 [T, H, W, 3] (cached in ``episode`` mode)."""
+        """All frames of episode `k`, uint8 [T, H, W, 3].
+
+        In ``episode`` mode this is the cache's own array, read-only.
+        """
         hit = self._decoded.get(k)
         if hit is not None:
             self._decoded.move_to_end(k)
             return hit
         frames = decode_all(self.paths[k], self.fps, self.lengths[k])
         if self.mode == "episode":
+            frames.flags.writeable = False  # the cache's copy: callers must not change it
             self.decoded_episodes += 1
             need = frames.nbytes
             while self._decoded and self.cached_bytes + need > self.cache_bytes:
