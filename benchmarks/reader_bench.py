@@ -1,10 +1,11 @@
-"""Training-reader benchmark: random-access samples/s of ``uavtrack.data.LeRobotReader``.
+"""Training-reader benchmark: random-access samples/s of ``uavtrack.data``'s readers.
 
 Collects 20 episodes at the paper's 500-step horizon (about 10,000 frames) into a LeRobot
-v2.1 dataset and the HDF5 files beside it, then draws uniformly random rows (each a full sample: the 4-frame history with
-black padding, state, instruction, action chunk, plan, P_t) in each of the reader's video
-modes, beside the peer of one ``decode_mp4(path, [t-3 .. t])`` per sample (opening the file
-each time, as a naive data loader does), and with ``Hdf5Reader``. Writes its table into BENCHMARKS.md.
+v2.1 dataset and the HDF5 files beside it, then draws uniformly random rows (each a full
+sample: the 4-frame history with black padding, state, instruction, action chunk, plan, P_t)
+in each of the reader's video modes, beside the peer of one ``decode_mp4(path, [t-3 .. t])``
+per sample (opening the file each time, as a naive data loader does), and with
+``Hdf5Reader``. Writes its table into BENCHMARKS.md.
 
     python benchmarks/reader_bench.py [--episodes 20] [--samples 2000]
 """
