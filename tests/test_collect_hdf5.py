@@ -15,6 +15,7 @@ from uavtrack import cli
 from uavtrack.data import collect, replay
 from uavtrack.data import hdf5 as h5
 from uavtrack.data import lerobot as lr
+from uavtrack.errors import DatasetMismatchError
 
 SMALL = {
     "episodes": 4,
@@ -116,3 +117,33 @@ def test_an_hdf5_only_collection_resumes_from_its_files(tmp_path: Path) -> None:
     assert _files(out) == _files(whole)
     assert cli.main(["collect", "--out", str(tmp_path / "c"), "--episodes", "1",
                      "--horizon", "10", "--format", "hdf5", "--no-progress"]) == 0  # fmt: skip
+
+
+def test_native_frames_are_the_papers_resolution_beside_the_policy_frames(tmp_path: Path) -> None:
+    out = tmp_path / "native"
+    collect(out, **{**SMALL, "episodes": 2, "horizon": 6, "native": True})
+    meta = json.loads((out / "meta/uavtrack_collect.json").read_text())
+    with h5py.File(h5.episode_path(out, 1), "r") as f:
+        native = f["Observations/ImagesNative/cam_high"]
+        n = f["State"].shape[0]
+        assert native.shape == (n, 600, 800, 3) and native.chunks == (1, 600, 800, 3)
+        frames = native[()]
+        lagged = f["Observations/ImagesNative/frame(i-2)"][()]
+        assert np.array_equal(lagged[2:], frames[:-2]) and not lagged[:2].any()
+        # The policy frames are unchanged by --native.
+        assert f["Observations/Images/cam_high"].shape == (n, 224, 224, 3)
+        spec, source = json.loads(f.attrs["spec"]), str(f.attrs["source"])
+    again = replay(spec, source, native=True)
+    assert np.array_equal(again["native_frames"], frames)
+    assert "native_frames" not in replay(spec, source)
+    # A resume must ask for the same frames.
+    with pytest.raises(DatasetMismatchError, match="native: stored true, given false"):
+        collect(out, resume=True, **{**SMALL, "episodes": 3, "horizon": 6})
+    assert meta["native"] is True
+
+
+def test_native_needs_the_hdf5_format(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["collect", "--out", str(tmp_path / "x"), "--episodes", "1", "--native"]
+    assert cli.main(argv) == 2
+    assert "--native adds the 800x600 frames to the HDF5 files; add hdf5" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -171,9 +171,16 @@ def collection_specs(
     """Collection episodes ``start .. start + count`` as JSON ({key, town, cell, index, spec})."""
 
 def record_expert_episodes(
-    spec_jsons: list[str], modes: list[str], threads: int = 0, ticks_per_step: int = 5
+    spec_jsons: list[str],
+    modes: list[str],
+    threads: int = 0,
+    ticks_per_step: int = 5,
+    native: bool = False,
 ) -> list[dict[str, Any]]:
-    """Expert episodes recorded step by step: frames, state, action, plan, poses, tracked."""
+    """Expert episodes recorded step by step: frames, state, action, plan, poses, tracked.
+
+    With `native`, also ``native_frames`` uint8 [T, 600, 800, 3].
+    """
 
 def validate_spec(spec_json: str) -> str: ...
 def seen_instructions() -> str: ...

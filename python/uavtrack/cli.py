@@ -156,6 +156,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
         mix=args.mix,
         seed=args.seed,
         formats=args.format,
+        native=args.native,
         allow_unseen=args.allow_unseen,
         resume=args.resume,
         overwrite=args.overwrite,
@@ -439,6 +440,11 @@ def build_parser() -> argparse.ArgumentParser:
         default="lerobot",
         type=lambda s: ",".join(_split(s, DATASET_FORMATS, "format")),
         help=f"comma list of {', '.join(DATASET_FORMATS)}",
+    )
+    c.add_argument(
+        "--native",
+        action="store_true",
+        help="also store the native 800x600 frames in the HDF5 files (the paper's resolution)",
     )
     c.add_argument("--workers", type=int, default=0, help="threads (0 = all cores)")
     c.add_argument("--resume", action="store_true", help="continue a collection in --out")

@@ -17,6 +17,7 @@ use crate::episode::EpisodeSpec;
 use crate::error::Result;
 use crate::expert::ExpertMode;
 use crate::protocol::{Protocol, CHUNK_LEN};
+use crate::render::{Frame, RenderOptions};
 use crate::runner::pool;
 use crate::scoring::EpisodeResult;
 use crate::suite::{Cell, Slot, SuiteEpisode, SuiteGrid};
@@ -82,6 +83,9 @@ pub struct Recording {
     pub mode: ExpertMode,
     /// The current policy frame of each row, uint8 `[steps, 224, 224, 3]`.
     pub frames: Vec<u8>,
+    /// The same view as the native 800x600 camera frame, uint8 `[steps, 600, 800, 3]`, when
+    /// asked for (the paper's HDF5 resolution); empty otherwise.
+    pub native_frames: Vec<u8>,
     /// `S_t`, `[steps, 4]`.
     pub state: Vec<f32>,
     /// The executed chunk (what was passed to [`World::step`]), `[steps, 25, 4]`.
@@ -106,11 +110,13 @@ impl Recording {
 }
 
 /// Runs one episode with the built-in expert `mode` and records every step. The world renders
-/// its policy feed exactly as the harness's worlds do (`config.images` is forced on).
+/// its policy feed exactly as the harness's worlds do (`config.images` is forced on); with
+/// `native`, each row's view is also rendered at the camera's native 800x600.
 pub fn record_episode(
     spec: &EpisodeSpec,
     mode: ExpertMode,
     config: &WorldConfig,
+    native: bool,
 ) -> Result<Recording> {
     let config = WorldConfig {
         images: true,
@@ -124,6 +130,7 @@ pub fn record_episode(
         spec: spec.clone(),
         mode,
         frames: Vec::with_capacity(horizon * frame_len),
+        native_frames: Vec::new(),
         state: Vec::with_capacity(horizon * 4),
         action: Vec::with_capacity(horizon * CHUNK_LEN * 4),
         plan: Vec::with_capacity(horizon * CHUNK_LEN * 4),
@@ -132,10 +139,19 @@ pub fn record_episode(
         tracked: Vec::with_capacity(horizon),
         result: world.result(),
     };
+    let native_view = RenderOptions {
+        native: true,
+        ..RenderOptions::default()
+    };
+    let mut native_frame = Frame::default();
     while !world.done() {
         let obs = *world.last();
         if let Some(frame) = world.current_frame() {
             rec.frames.extend_from_slice(frame);
+        }
+        if native {
+            world.render_into(&native_view, &mut native_frame);
+            rec.native_frames.extend_from_slice(&native_frame.rgb);
         }
         rec.state.extend_from_slice(&obs.state);
         rec.target_pose.extend_from_slice(&obs.target_pose);
@@ -157,11 +173,12 @@ pub fn record_episodes(
     episodes: &[(EpisodeSpec, ExpertMode)],
     config: &WorldConfig,
     threads: usize,
+    native: bool,
 ) -> Result<Vec<Recording>> {
     pool(threads)?.install(|| {
         episodes
             .par_iter()
-            .map(|(spec, mode)| record_episode(spec, *mode, config))
+            .map(|(spec, mode)| record_episode(spec, *mode, config, native))
             .collect()
     })
 }
@@ -226,7 +243,7 @@ mod tests {
             (ExpertMode::Expert, BuiltinPolicy::Expert),
             (ExpertMode::Perturbed, BuiltinPolicy::Perturbed),
         ] {
-            let rec = record_episode(&spec, mode, &config).unwrap();
+            let rec = record_episode(&spec, mode, &config, false).unwrap();
             let n = rec.steps();
             assert_eq!(n as u32, rec.result.steps);
             assert_eq!(rec.frames.len(), n * 224 * 224 * 3);
@@ -234,7 +251,7 @@ mod tests {
             assert_eq!(rec.plan.len(), rec.action.len());
             // Recording changes nothing of the episode: the same result as the plain run.
             assert_eq!(rec.result, run_episode(&spec, policy, &config).unwrap());
-            let again = record_episodes(&[(spec.clone(), mode)], &config, 2).unwrap();
+            let again = record_episodes(&[(spec.clone(), mode)], &config, 2, false).unwrap();
             assert_eq!(again[0].frames, rec.frames);
             assert_eq!(again[0].action, rec.action);
             if mode == ExpertMode::Perturbed {
@@ -243,5 +260,35 @@ mod tests {
                 assert_ne!(rec.plan, rec.action, "the quantised chunk equals the plan");
             }
         }
+    }
+
+    #[test]
+    fn native_frames_are_the_rows_views_at_800x600() {
+        let spec = EpisodeSpec::sample_for(
+            "Town02",
+            4,
+            TargetType::Pedestrian,
+            DistanceCategory::Far,
+            &Protocol {
+                horizon: 3,
+                ..Protocol::default()
+            },
+            None,
+        )
+        .unwrap();
+        let config = WorldConfig::default();
+        let plain = record_episode(&spec, ExpertMode::Expert, &config, false).unwrap();
+        let rec = record_episode(&spec, ExpertMode::Expert, &config, true).unwrap();
+        assert!(plain.native_frames.is_empty());
+        assert_eq!(rec.native_frames.len(), rec.steps() * 600 * 800 * 3);
+        // Rendering the native view changes nothing else.
+        assert_eq!((rec.frames, rec.action), (plain.frames, plain.action));
+        // Row 0 is the start view, as a fresh world renders it.
+        let world = World::new(spec, WorldConfig::default()).unwrap();
+        let start = world.render(&RenderOptions {
+            native: true,
+            ..RenderOptions::default()
+        });
+        assert_eq!(&rec.native_frames[..600 * 800 * 3], &start.rgb[..]);
     }
 }

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use uavtrack_core::episode::EpisodeSpec;
 use uavtrack_core::expert::ExpertMode;
-use uavtrack_core::protocol::{Protocol, CHUNK_LEN, POLICY_FRAME};
+use uavtrack_core::protocol::{Protocol, CAMERA_HEIGHT, CAMERA_WIDTH, CHUNK_LEN, POLICY_FRAME};
 use uavtrack_core::recording::{collection_specs as core_specs, record_episodes, Recording};
 use uavtrack_core::{CoreError, Result};
 
@@ -58,6 +58,11 @@ fn to_dict<'py>(py: Python<'py>, r: Recording) -> PyResult<Bound<'py, PyDict>> {
         PyArray1::from_vec(py, r.uav_pose).reshape([n, 4])?,
     )?;
     d.set_item("tracked", PyArray1::from_vec(py, r.tracked))?;
+    if !r.native_frames.is_empty() {
+        let shape = [n, CAMERA_HEIGHT, CAMERA_WIDTH, 3];
+        let frames = PyArray1::from_vec(py, r.native_frames).reshape(shape)?;
+        d.set_item("native_frames", frames)?;
+    }
     d.set_item("spec_json", r.spec.to_json())?;
     d.set_item(
         "result_json",
@@ -69,15 +74,17 @@ fn to_dict<'py>(py: Python<'py>, r: Recording) -> PyResult<Bound<'py, PyDict>> {
 /// Runs episodes with the built-in expert (`modes[i]`: "expert" or "perturbed") in parallel on
 /// `threads` threads and records every step. Returns one dict per episode, in order: `frames`
 /// uint8 [T, 224, 224, 3], `state` [T, 4], `action` and `plan` [T, 25, 4], `target_pose` and
-/// `uav_pose` [T, 4] float32, `tracked` bool [T], `spec_json`, `result_json`.
+/// `uav_pose` [T, 4] float32, `tracked` bool [T], `spec_json`, `result_json`; with `native`,
+/// also `native_frames` uint8 [T, 600, 800, 3].
 #[pyfunction]
-#[pyo3(signature = (spec_jsons, modes, threads = 0, ticks_per_step = 5))]
+#[pyo3(signature = (spec_jsons, modes, threads = 0, ticks_per_step = 5, native = false))]
 pub fn record_expert_episodes<'py>(
     py: Python<'py>,
     spec_jsons: Vec<String>,
     modes: Vec<String>,
     threads: usize,
     ticks_per_step: usize,
+    native: bool,
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
     let recordings = enter_core(py, || {
         if modes.len() != spec_jsons.len() {
@@ -94,7 +101,7 @@ pub fn record_expert_episodes<'py>(
             .collect::<Result<Vec<_>>>()?;
         let config = config(ticks_per_step, true, false);
         config.validate()?;
-        record_episodes(&episodes, &config, threads)
+        record_episodes(&episodes, &config, threads, native)
     })?;
     recordings.into_iter().map(|r| to_dict(py, r)).collect()
 }

@@ -55,7 +55,8 @@ def card_text(config: CollectConfig, episodes: Sequence[dict[str, Any]]) -> str:
         "noise with a 0.6 regression toward the anchor pose, suspended near obstacles).",
         "",
         f"- **Episodes:** {len(episodes)}; **frames:** {frames} (5 Hz)",
-        f"- **Formats:** {', '.join(config.formats)} (layout: docs/DATASETS.md of uavtrack)",
+        f"- **Formats:** {', '.join(config.formats)} (layout: docs/DATASETS.md of uavtrack)"
+        + ("; HDF5 with the native 800x600 frames" if config.native else ""),
         f"- **Towns:** {', '.join(config.towns)}; **mix:** {mix}; **seed:** {config.seed}",
         f"- **Protocol:** {protocol_label(config.protocol)}. {describe(config.protocol)}",
         f"- **Package:** uavtrack {_core.__version__}",

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import _core
-from ..checks import SEED_MAX, THREADS_MAX, check_int, check_names
+from ..checks import SEED_MAX, THREADS_MAX, check_bool, check_int, check_names
 from ..errors import (
     DatasetExistsError,
     DatasetMismatchError,
@@ -56,7 +56,7 @@ COLLECT_META = "meta/uavtrack_collect.json"
 EPISODES_MAX = 10_000_000
 FRAMES_MAX = 10_000_000_000
 # What a resume must agree on (the size may grow).
-_IDENTITY = ("seed", "towns", "mix", "formats", "protocol")
+_IDENTITY = ("seed", "towns", "mix", "formats", "native", "protocol")
 
 
 def parse_mix(mix: str | Mapping[str, float]) -> dict[str, float]:
@@ -111,6 +111,7 @@ class CollectConfig:
         seed: The collection seed.
         mix: Fraction of episodes per source.
         formats: Dataset formats written (of :data:`FORMATS`).
+        native: Also record the native 800x600 frames (into the HDF5 files).
         protocol: The resolved protocol every spec carries.
         episodes: Collect this many episodes (or None).
         frames: Collect episodes until at least this many frames (or None).
@@ -121,6 +122,7 @@ class CollectConfig:
     mix: dict[str, float]
     formats: tuple[str, ...]
     protocol: dict[str, Any]
+    native: bool = False
     episodes: int | None = None
     frames: int | None = None
     command: str = field(default="", compare=False)
@@ -148,6 +150,7 @@ def make_config(
     mix: str | Mapping[str, float] | None = None,
     seed: int = 0,
     formats: str | Sequence[str] = ("lerobot",),
+    native: bool = False,
     allow_unseen: bool = False,
     protocol: str | Mapping[str, Any] | None = None,
     command: str = "",
@@ -157,7 +160,8 @@ def make_config(
 
     Raises:
         InvalidParameterError: a bad count, mix, format or seed; an unseen town without
-            `allow_unseen`; both or neither of `episodes` and `frames`.
+            `allow_unseen`; both or neither of `episodes` and `frames`; `native` without the
+            HDF5 format (only its files hold the native frames).
         UnknownTownError: an unknown town.
     """
     town_list = resolve_towns(
@@ -178,12 +182,18 @@ def make_config(
         frames = check_int("frames", frames, 1, FRAMES_MAX)
     fmt = formats.split(",") if isinstance(formats, str) else list(formats)
     fmt_list = check_names("format", [f.strip() for f in fmt if f.strip()], FORMATS)
+    if check_bool("native", native) and "hdf5" not in fmt_list:
+        raise InvalidParameterError(
+            "--native adds the 800x600 frames to the HDF5 files; add hdf5 to --format "
+            f"(given: {','.join(fmt_list)})"
+        )
     return CollectConfig(
         towns=tuple(dict.fromkeys(town_list)),
         seed=check_int("seed", seed, 0, SEED_MAX),
         mix=parse_mix(DEFAULT_MIX if mix is None else mix),
         formats=tuple(dict.fromkeys(fmt_list)),
         protocol=resolve_protocol(protocol, **overrides),
+        native=native,
         episodes=episodes,
         frames=frames,
         command=command,
@@ -208,9 +218,9 @@ def plan_episodes(config: CollectConfig, start: int, count: int) -> list[dict[st
     return out
 
 
-def replay(spec: Mapping[str, Any], source: str) -> dict[str, Any]:
+def replay(spec: Mapping[str, Any], source: str, native: bool = False) -> dict[str, Any]:
     """Records one episode again from its spec and source: the same rows, bit for bit."""
-    return record_episodes([dict(spec)], [source], threads=1)[0]
+    return record_episodes([dict(spec)], [source], threads=1, native=native)[0]
 
 
 def _listing(out: Path) -> list[str]:
@@ -387,7 +397,10 @@ class Collector:
     def _record(self, start: int, count: int) -> list[dict[str, Any]]:
         planned = plan_episodes(self.config, start, count)
         recs = record_episodes(
-            [p["spec"] for p in planned], [p["source"] for p in planned], self.workers
+            [p["spec"] for p in planned],
+            [p["source"] for p in planned],
+            self.workers,
+            native=self.config.native,
         )
         for p, r in zip(planned, recs, strict=True):
             r["key"], r["source"] = p["key"], p["source"]
@@ -428,6 +441,7 @@ def _episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpisode:
         target_pose=r["target_pose"],
         uav_pose=r["uav_pose"],
         tracked=r["tracked"],
+        native_frames=r.get("native_frames"),
     )
 
 

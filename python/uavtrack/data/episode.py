@@ -52,6 +52,8 @@ class RecordedEpisode:
         target_pose: float32 [T, 4], ``P_t`` (the target in the UAV body frame).
         uav_pose: float32 [T, 4], the UAV's absolute pose (x, y, z in m, yaw in rad).
         tracked: bool [T], whether observation `t` was tracked (row 0: the start preview).
+        native_frames: uint8 [T, 600, 800, 3], the same views at the camera's native size
+            (the paper's HDF5 resolution), or None when not asked for.
     """
 
     episode_index: int
@@ -67,6 +69,7 @@ class RecordedEpisode:
     target_pose: np.ndarray
     uav_pose: np.ndarray
     tracked: np.ndarray
+    native_frames: np.ndarray | None = None
 
     @property
     def length(self) -> int:
@@ -98,7 +101,10 @@ class RecordedEpisode:
 
 
 def record_episodes(
-    specs: Sequence[dict[str, Any]], sources: Sequence[str], threads: int = 0
+    specs: Sequence[dict[str, Any]],
+    sources: Sequence[str],
+    threads: int = 0,
+    native: bool = False,
 ) -> list[dict[str, Any]]:
     """Runs and records episodes with the built-in expert in parallel (GIL released).
 
@@ -106,6 +112,7 @@ def record_episodes(
         specs: Episode specs.
         sources: ``"expert"`` or ``"perturbed"`` per spec.
         threads: Worker threads of the core's pool (0 = all cores).
+        native: Also render each row's view at 800x600 (``native_frames``).
 
     Returns:
         One dict per episode, in order: the arrays of :class:`RecordedEpisode` (``frames``,
@@ -113,7 +120,7 @@ def record_episodes(
         and ``result``.
     """
     raw = _core.record_expert_episodes(
-        [json.dumps(s) for s in specs], list(sources), threads, TICKS_PER_STEP
+        [json.dumps(s) for s in specs], list(sources), threads, TICKS_PER_STEP, native
     )
     out = []
     for d in raw:

@@ -18,11 +18,17 @@ Schema (``uavtrack-hdf5/1``), file ``DIR/hdf5/episode_N.hdf5`` for collection ep
                                      distance, instruction, success, termination, steps,
                                      tracked_steps, collision, spec (JSON)
 
+With ``uavtrack collect --native``, also the paper's resolution, the same views rendered at
+the camera's native size::
+
+    Observations/ImagesNative/cam_high     uint8 [T, 600, 800, 3]
+    Observations/ImagesNative/frame(i-k)   uint8 [T, 600, 800, 3]  k = 1, 2, 3, as above
+
 ``cam_high`` is chunked one frame a chunk and gzip-compressed (level 1). The history frames
 are HDF5 virtual datasets onto ``cam_high`` shifted by 1-3 rows, with fill value 0 before the
 episode's start: exactly the 4-frame history the harness feeds (black before t = 3) at no
-extra size. The paper stores the native 600x800 frames; these files store the 224x224 policy
-frames.
+extra size. The paper stores only the native 600x800 frames; these files store the 224x224
+policy frames the model sees, and the native ones on request (about 10x the size).
 
 Each file is written under ``DIR/.tmp/`` and renamed into place: the file is its own commit
 mark, and the episodes ``0 .. k-1`` whose files all exist are committed.
@@ -57,13 +63,11 @@ def episode_path(root: Path, episode_index: int) -> Path:
 
 def write_episode(path: Path, episode: RecordedEpisode) -> None:
     """Writes one episode's HDF5 file at `path` (see the module docstring for the schema)."""
-    frames = episode.frames
-    n = frames.shape[0]
+    n = episode.frames.shape[0]
     with h5py.File(path, "w") as f:
-        images = f.create_group("Observations/Images")
-        images.create_dataset("cam_high", data=frames, chunks=(1, *frames.shape[1:]), **COMPRESSION)
-        for lag in range(1, HISTORY + 1):
-            _history(images, frames.shape, lag)
+        _camera(f, "Observations/Images", episode.frames)
+        if episode.native_frames is not None:
+            _camera(f, "Observations/ImagesNative", episode.native_frames)
         f.create_dataset("State", data=episode.state)
         prompts = np.array([episode.instruction.encode()] * n, dtype=object)
         f.create_dataset("Prompts", data=prompts, dtype=h5py.string_dtype("utf-8"))
@@ -77,6 +81,14 @@ def write_episode(path: Path, episode: RecordedEpisode) -> None:
         f.attrs["episode_index"] = episode.episode_index
         for key, value in episode.summary().items():
             f.attrs[key] = json.dumps(value) if key == "spec" else value
+
+
+def _camera(f: h5py.File, group: str, frames: np.ndarray) -> None:
+    """``group/cam_high`` (one compressed frame a chunk) and its three history datasets."""
+    images = f.create_group(group)
+    images.create_dataset("cam_high", data=frames, chunks=(1, *frames.shape[1:]), **COMPRESSION)
+    for lag in range(1, HISTORY + 1):
+        _history(images, frames.shape, lag)
 
 
 def _history(images: h5py.Group, shape: tuple[int, ...], lag: int) -> None:
@@ -95,7 +107,8 @@ def _history(images: h5py.Group, shape: tuple[int, ...], lag: int) -> None:
         virtual.select_hyperslab((lag, 0, 0, 0), (1, 1, 1, 1), block=count)
         source = h5py.h5s.create_simple(shape)
         source.select_hyperslab((0, 0, 0, 0), (1, 1, 1, 1), block=count)
-        dcpl.set_virtual(virtual, b".", b"Observations/Images/cam_high", source)
+        target = f"{images.name.lstrip('/')}/cam_high".encode()
+        dcpl.set_virtual(virtual, b".", target, source)
     space = h5py.h5s.create_simple(shape)
     h5py.h5d.create(images.id, f"frame(i-{lag})".encode(), h5py.h5t.NATIVE_UINT8, space, dcpl=dcpl)
 
