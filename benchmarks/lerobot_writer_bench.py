@@ -149,7 +149,7 @@ def main() -> int:
 
     from uavtrack.data import LeRobotReader, make_config, plan_episodes, record_episodes
     from uavtrack.data import lerobot as lr
-    from uavtrack.data.collect import _episode
+    from uavtrack.data.collect import as_recorded_episode
     from uavtrack.data.video import VIDEO_OPTIONS
 
     cores = os.cpu_count() or 1
@@ -159,7 +159,7 @@ def main() -> int:
     episodes, offset = [], 0
     for k, (p, r) in enumerate(zip(planned, recs, strict=True)):
         r["key"], r["source"] = p["key"], p["source"]
-        episodes.append(_episode(k, offset, r))
+        episodes.append(as_recorded_episode(k, offset, r))
         offset += episodes[-1].length
     frames = offset
     results: list[tuple[str, float, int, str]] = []

@@ -342,7 +342,7 @@ class Collector:
                 if not self.config.reached(planned, queued_frames):
                     rec = recorder.submit(self._record, planned, batch)
                 for k, offset, r in kept:
-                    ep = _episode(k, offset, r)
+                    ep = as_recorded_episode(k, offset, r)
                     jobs = [pool.submit(w.stage(ep)) for w in self.writers]
                     pending.append(_Pending(ep, jobs))
                     while pending and (len(pending) > batch or pending[0].done()):
@@ -426,7 +426,8 @@ class Collector:
         )
 
 
-def _episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpisode:
+def as_recorded_episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpisode:
+    """Collection episode `k` (its first row at global index `offset`) from a recording."""
     return RecordedEpisode(
         episode_index=k,
         frame_offset=offset,
