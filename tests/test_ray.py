@@ -296,3 +296,10 @@ def test_an_address_where_no_cluster_runs_is_exit_2_at_once(tmp_path: Path) -> N
     assert "cannot connect to the Ray cluster at '127.0.0.1:1'" in done.stderr
     assert "ray start --head" in done.stderr
     assert time.monotonic() - t0 < 60
+
+
+def test_a_ray_collection_with_native_frames_is_the_local_one(tmp_path: Path) -> None:
+    small = {"episodes": 2, "horizon": 10, "workers": 2, "formats": "hdf5", "native": True}
+    collect(tmp_path / "local", **small)
+    collect(tmp_path / "ray", ray=True, **small)
+    assert _files(tmp_path / "ray") == _files(tmp_path / "local")

@@ -217,12 +217,12 @@ class Worker:
             return Outcome(out, _portable(e), traceback.format_exc())
         return Outcome(out)
 
-    def record(self, specs: list[dict[str, Any]], sources: list[str]) -> Outcome:
+    def record(self, specs: list[dict[str, Any]], sources: list[str], native: bool) -> Outcome:
         """Records collection episodes with the built-in expert (:func:`record_episodes`)."""
         from .data.episode import record_episodes
 
         try:
-            return Outcome(record_episodes(specs, sources, self.threads))
+            return Outcome(record_episodes(specs, sources, self.threads, native=native))
         except Exception as e:  # noqa: BLE001 - sent back and raised on the driver
             return Outcome([], _portable(e), traceback.format_exc())
 
@@ -486,10 +486,12 @@ class RaySession:
             "", "", None, 10**6, per_worker, device="cpu", threads=per_worker, warmup=0
         )
 
-        def record(specs: Sequence[dict[str, Any]], sources: Sequence[str]) -> list[dict]:
+        def record(
+            specs: Sequence[dict[str, Any]], sources: Sequence[str], native: bool = False
+        ) -> list[dict]:
             size = -(-len(specs) // n)
             parts = [
-                (list(specs[i : i + size]), list(sources[i : i + size]))
+                (list(specs[i : i + size]), list(sources[i : i + size]), native)
                 for i in range(0, len(specs), size)
             ]
             out: list[list[dict[str, Any]]] = [[] for _ in parts]

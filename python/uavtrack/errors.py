@@ -123,6 +123,14 @@ class DatasetWriteError(UavTrackError, RuntimeError):
     """
 
 
+class DatasetReadError(UavTrackError, ValueError):
+    """A folder that cannot be read as a dataset.
+
+    Not a dataset, another format version, a missing or inconsistent file; the message names
+    the path and what was expected.
+    """
+
+
 class RayUnavailableError(InvalidParameterError):
     """``ray=`` / ``--ray`` without Ray installed (``pip install 'uavtrack[ray]'``)."""
 
@@ -142,6 +150,7 @@ __all__ = [
     "DamagedRunError",
     "DatasetExistsError",
     "DatasetMismatchError",
+    "DatasetReadError",
     "DatasetWriteError",
     "DamagedRunWarning",
     "EpisodeNotRunningError",

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .. import _core
-from ..checks import SEED_MAX, THREADS_MAX, check_int, check_names
+from ..checks import SEED_MAX, THREADS_MAX, check_bool, check_int, check_names
 from ..errors import (
     DatasetExistsError,
     DatasetMismatchError,
@@ -59,7 +59,7 @@ COLLECT_META = "meta/uavtrack_collect.json"
 EPISODES_MAX = 10_000_000
 FRAMES_MAX = 10_000_000_000
 # What a resume must agree on (the size may grow).
-_IDENTITY = ("seed", "towns", "mix", "formats", "protocol")
+_IDENTITY = ("seed", "towns", "mix", "formats", "native", "protocol")
 
 
 def parse_mix(mix: str | Mapping[str, float]) -> dict[str, float]:
@@ -114,6 +114,7 @@ class CollectConfig:
         seed: The collection seed.
         mix: Fraction of episodes per source.
         formats: Dataset formats written (of :data:`FORMATS`).
+        native: Also record the native 800x600 frames (into the HDF5 files).
         protocol: The resolved protocol every spec carries.
         episodes: Collect this many episodes (or None).
         frames: Collect episodes until at least this many frames (or None).
@@ -124,6 +125,7 @@ class CollectConfig:
     mix: dict[str, float]
     formats: tuple[str, ...]
     protocol: dict[str, Any]
+    native: bool = False
     episodes: int | None = None
     frames: int | None = None
     command: str = field(default="", compare=False)
@@ -151,6 +153,7 @@ def make_config(
     mix: str | Mapping[str, float] | None = None,
     seed: int = 0,
     formats: str | Sequence[str] = ("lerobot",),
+    native: bool = False,
     allow_unseen: bool = False,
     protocol: str | Mapping[str, Any] | None = None,
     command: str = "",
@@ -160,7 +163,8 @@ def make_config(
 
     Raises:
         InvalidParameterError: a bad count, mix, format or seed; an unseen town without
-            `allow_unseen`; both or neither of `episodes` and `frames`.
+            `allow_unseen`; both or neither of `episodes` and `frames`; `native` without the
+            HDF5 format (only its files hold the native frames).
         UnknownTownError: an unknown town.
     """
     town_list = resolve_towns(
@@ -181,12 +185,18 @@ def make_config(
         frames = check_int("frames", frames, 1, FRAMES_MAX)
     fmt = formats.split(",") if isinstance(formats, str) else list(formats)
     fmt_list = check_names("format", [f.strip() for f in fmt if f.strip()], FORMATS)
+    if check_bool("native", native) and "hdf5" not in fmt_list:
+        raise InvalidParameterError(
+            "--native adds the 800x600 frames to the HDF5 files; add hdf5 to --format "
+            f"(given: {','.join(fmt_list)})"
+        )
     return CollectConfig(
         towns=tuple(dict.fromkeys(town_list)),
         seed=check_int("seed", seed, 0, SEED_MAX),
         mix=parse_mix(DEFAULT_MIX if mix is None else mix),
         formats=tuple(dict.fromkeys(fmt_list)),
         protocol=resolve_protocol(protocol, **overrides),
+        native=native,
         episodes=episodes,
         frames=frames,
         command=command,
@@ -211,9 +221,9 @@ def plan_episodes(config: CollectConfig, start: int, count: int) -> list[dict[st
     return out
 
 
-def replay(spec: Mapping[str, Any], source: str) -> dict[str, Any]:
+def replay(spec: Mapping[str, Any], source: str, native: bool = False) -> dict[str, Any]:
     """Records one episode again from its spec and source: the same rows, bit for bit."""
-    return record_episodes([dict(spec)], [source], threads=1)[0]
+    return record_episodes([dict(spec)], [source], threads=1, native=native)[0]
 
 
 def _listing(out: Path) -> list[str]:
@@ -346,7 +356,7 @@ class Collector:
                 if not self.config.reached(planned, queued_frames):
                     rec = recorder.submit(self._record, planned, batch)
                 for k, offset, r in kept:
-                    ep = _episode(k, offset, r)
+                    ep = as_recorded_episode(k, offset, r)
                     jobs = [pool.submit(w.stage(ep)) for w in self.writers]
                     pending.append(_Pending(ep, jobs))
                     while pending and (len(pending) > batch or pending[0].done()):
@@ -401,10 +411,11 @@ class Collector:
     def _record(self, start: int, count: int) -> list[dict[str, Any]]:
         planned = plan_episodes(self.config, start, count)
         specs, sources = [p["spec"] for p in planned], [p["source"] for p in planned]
+        native = self.config.native
         if self.recorder is not None:
-            recs = self.recorder(specs, sources)
+            recs = self.recorder(specs, sources, native=native)
         else:
-            recs = record_episodes(specs, sources, self.workers)
+            recs = record_episodes(specs, sources, self.workers, native=native)
         for p, r in zip(planned, recs, strict=True):
             r["key"], r["source"] = p["key"], p["source"]
         return recs
@@ -429,7 +440,8 @@ class Collector:
         )
 
 
-def _episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpisode:
+def as_recorded_episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpisode:
+    """Collection episode `k` (its first row at global index `offset`) from a recording."""
     return RecordedEpisode(
         episode_index=k,
         frame_offset=offset,
@@ -444,6 +456,7 @@ def _episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpisode:
         target_pose=r["target_pose"],
         uav_pose=r["uav_pose"],
         tracked=r["tracked"],
+        native_frames=r.get("native_frames"),
     )
 
 
