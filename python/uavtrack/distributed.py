@@ -16,8 +16,9 @@ process or its node lost) is queued again and runs on the next free worker (anot
 same one restarted), at most ``max_retries`` more times per chunk; Ray restarts the actor
 (``max_restarts``) and the driver waits for it to answer before it gives it work again. The
 driver writes a result only when the call that made it returned, once per key, so a lost
-worker neither loses nor duplicates an episode. A policy that raises on a worker is sent back as the same exception, with the
-chunk's finished episodes, and stops the run as it does locally.
+worker neither loses nor duplicates an episode. A policy that raises on a worker is sent back
+as the same exception, with the chunk's finished episodes, and stops the run as it does
+locally.
 """
 
 from __future__ import annotations
