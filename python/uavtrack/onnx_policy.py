@@ -103,6 +103,9 @@ class OnnxPolicy:
         self.has_target_pose = "target_pose" in outputs
         self._outputs = ["actions"] + (["target_pose"] if self.has_target_pose else [])
         self._tokens: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        # The padded [B, L] rows per batch of instructions: in latency mode the same episode's
+        # instruction comes every step, so the batch is built once, not per step.
+        self._rows: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
         self.metadata: dict[str, Any] = {
             "sha256": _sha256(p),
             "providers": self.session.get_providers(),
@@ -133,10 +136,7 @@ class OnnxPolicy:
         Raises:
             PolicyRuntimeError: the model raised in onnxruntime.
         """
-        tokens = [self.tokenize(text) for text in batch.instructions]
-        ids, mask = pad_tokens(
-            [t[0] for t in tokens], [t[1] for t in tokens], self.pad_id, self.token_length
-        )
+        ids, mask = self._token_rows(batch.instructions)
         feed: dict[str, np.ndarray | None] = {
             "images": batch.images,
             "state": batch.state,
@@ -152,6 +152,18 @@ class OnnxPolicy:
                 f"policy {self.name!r} raised in session.run: {str(e).strip()}"
             ) from e
         return out[0], out[1] if self.has_target_pose else None
+
+    def _token_rows(self, texts: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        rows = self._rows.get(texts)
+        if rows is None:
+            if len(self._rows) >= 1024:  # batch mode's mixes of episodes vary; stay bounded
+                self._rows.clear()
+            tokens = [self.tokenize(text) for text in texts]
+            rows = pad_tokens(
+                [t[0] for t in tokens], [t[1] for t in tokens], self.pad_id, self.token_length
+            )
+            self._rows[texts] = rows
+        return rows
 
 
 def _sha256(path: Path) -> str:
