@@ -87,7 +87,8 @@ def main() -> int:
         *rows,
         "",
         f"Per step of the tiny ONNX policy in latency mode ({lat['steps']:,} steps, "
-        f"{lat['warmup']} warm-up steps excluded): the policy's call (`policy.run`: the cached tokens and `session.run`) "
+        f"{lat['warmup']} warm-up steps excluded): the policy's call (`policy.run`: the "
+        "cached tokens and `session.run`) "
         f"{ms['inference']['mean_s']:.3f} ms mean, the whole step {ms['step']['mean_s']:.3f} ms; "
         f"harness overhead (everything but the policy's call) {ms['overhead']['mean_s']:.3f} ms "
         f"mean, p50 {ms['overhead']['p50_s']:.3f}, p99 {ms['overhead']['p99_s']:.3f} ms, of "
