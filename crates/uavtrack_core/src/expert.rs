@@ -101,11 +101,16 @@ impl Expert {
     }
 
     /// The chunk to execute for the current state (quantised to the human step sizes in
-    /// [`ExpertMode::Expert`] mode).
+    /// [`ExpertMode::Expert`] mode) and, when `with_plan`, the expert's continuous plan beside
+    /// it: in [`ExpertMode::Expert`] mode the same controller from the same state without the
+    /// quantiser (the executed chunk is unchanged, bit for bit, and the plan leaves the
+    /// expert's state alone); in [`ExpertMode::Perturbed`] mode the executed chunk is already
+    /// continuous and the plan is a copy of it. Without `with_plan` the plan is not computed.
     #[allow(clippy::too_many_arguments)]
     pub fn plan(
         &mut self,
         mode: ExpertMode,
+        with_plan: bool,
         town: &Town,
         actors: &[Actor],
         target: usize,
@@ -113,36 +118,7 @@ impl Expert {
         visible_fraction: f32,
         spec: &EpisodeSpec,
         config: &WorldConfig,
-    ) -> Chunk {
-        let near = self.prepare(town, actors, target, uav, visible_fraction, spec, config);
-        let ctx = Rollout {
-            town,
-            near: &near,
-            target: &actors[target],
-            uav,
-            spec,
-            config,
-        };
-        self.rollout(mode, true, &ctx)
-    }
-
-    /// The chunk to execute and the expert's continuous plan beside it: in
-    /// [`ExpertMode::Expert`] mode the same controller from the same state without the
-    /// quantiser (the executed chunk is unchanged, bit for bit, and the plan leaves the
-    /// expert's state alone); in [`ExpertMode::Perturbed`] mode the executed chunk is already
-    /// continuous and the plan is a copy of it.
-    #[allow(clippy::too_many_arguments)]
-    pub fn plan_with_continuous(
-        &mut self,
-        mode: ExpertMode,
-        town: &Town,
-        actors: &[Actor],
-        target: usize,
-        uav: &Pose4,
-        visible_fraction: f32,
-        spec: &EpisodeSpec,
-        config: &WorldConfig,
-    ) -> (Chunk, Chunk) {
+    ) -> (Chunk, Option<Chunk>) {
         let near = self.prepare(town, actors, target, uav, visible_fraction, spec, config);
         let ctx = Rollout {
             town,
@@ -153,9 +129,10 @@ impl Expert {
             config,
         };
         let executed = self.rollout(mode, true, &ctx);
-        let continuous = match mode {
-            ExpertMode::Expert => self.rollout(mode, false, &ctx),
-            ExpertMode::Perturbed => executed,
+        let continuous = match (with_plan, mode) {
+            (false, _) => None,
+            (true, ExpertMode::Expert) => Some(self.rollout(mode, false, &ctx)),
+            (true, ExpertMode::Perturbed) => Some(executed),
         };
         (executed, continuous)
     }

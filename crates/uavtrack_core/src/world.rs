@@ -471,30 +471,24 @@ impl World {
 
     /// The privileged expert's chunk for the current state.
     pub fn expert_chunk(&mut self, mode: ExpertMode) -> Chunk {
-        let t = self.spec.target;
-        let seen = self.last.visibility.visible_fraction;
-        self.expert.plan(
-            mode,
-            &self.town,
-            &self.actors.list,
-            t,
-            &self.uav.pose,
-            seen,
-            &self.spec,
-            &self.config,
-        )
+        self.expert_plan(mode, false).0
     }
 
     /// The expert's chunk to execute and its continuous plan beside it (see
-    /// [`Expert::plan_with_continuous`]); the chunk is the one [`World::expert_chunk`] gives.
+    /// [`Expert::plan`]); the chunk is the one [`World::expert_chunk`] gives.
     pub fn expert_chunk_and_plan(&mut self, mode: ExpertMode) -> (Chunk, Chunk) {
-        let t = self.spec.target;
+        let (chunk, plan) = self.expert_plan(mode, true);
+        (chunk, plan.unwrap_or(chunk))
+    }
+
+    fn expert_plan(&mut self, mode: ExpertMode, with_plan: bool) -> (Chunk, Option<Chunk>) {
         let seen = self.last.visibility.visible_fraction;
-        self.expert.plan_with_continuous(
+        self.expert.plan(
             mode,
+            with_plan,
             &self.town,
             &self.actors.list,
-            t,
+            self.spec.target,
             &self.uav.pose,
             seen,
             &self.spec,
