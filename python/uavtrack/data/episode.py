@@ -18,7 +18,7 @@ episodes:
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
@@ -176,3 +176,18 @@ class EpisodeWriter(Protocol[S]):
 def tmp_dir(root: Path) -> Path:
     """The folder of a dataset's temporary files (hidden, outside every data folder)."""
     return root / ".tmp"
+
+
+def remove_uncommitted(files: Iterable[Path], committed: int) -> None:
+    """Deletes the ``episode_<k>.*`` files among `files` whose episode ``k`` is not committed.
+
+    Resuming keeps episodes ``0 .. committed-1``; files of later episodes (an episode past the
+    commit mark after a kill) are removed so that they are written again.
+    """
+    for f in files:
+        try:
+            k = int(f.stem.split("_")[-1])
+        except ValueError:
+            continue
+        if k >= committed:
+            f.unlink()

@@ -47,7 +47,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from .episode import RecordedEpisode, tmp_dir
+from .episode import RecordedEpisode, remove_uncommitted, tmp_dir
 
 SCHEMA = "uavtrack-hdf5/1"
 FPS = 5
@@ -161,13 +161,7 @@ class Hdf5Writer:
         self.root = root
         folder = root / FOLDER
         folder.mkdir(parents=True, exist_ok=True)
-        for f in folder.glob("episode_*.hdf5"):
-            try:
-                k = int(f.stem.split("_")[-1])
-            except ValueError:
-                continue
-            if k >= committed:
-                f.unlink()
+        remove_uncommitted(folder.glob("episode_*.hdf5"), committed)
         return [read_summary(episode_path(root, k)) for k in range(committed)]
 
     def stage(self, episode: RecordedEpisode) -> Callable[[], StagedHdf5]:

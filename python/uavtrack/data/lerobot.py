@@ -38,7 +38,7 @@ import pyarrow.parquet as pq
 from ..errors import DamagedRunError
 from ..protocol import CHUNK_LEN, POLICY_FRAME
 from ..runs import dumps, write_json
-from .episode import RecordedEpisode, tmp_dir
+from .episode import RecordedEpisode, remove_uncommitted, tmp_dir
 from .stats import episode_stats, serialize
 from .video import encode_mp4, video_info
 
@@ -318,13 +318,8 @@ class LeRobotWriter:
             [dumps({"task_index": i, "task": t}) for i, t in enumerate(self.tasks)],
         )
         for sub in ("data", "videos"):
-            for f in sorted((root / sub).rglob("episode_*")) if (root / sub).exists() else []:
-                try:
-                    k = int(f.stem.split("_")[-1])
-                except ValueError:
-                    continue
-                if k >= committed:
-                    f.unlink()
+            if (root / sub).exists():
+                remove_uncommitted(sorted((root / sub).rglob("episode_*")), committed)
         self.info = empty_info()
         self.info["features"] = old.get("features", self.info["features"])
         frames = sum(int(e["length"]) for e in episodes)
