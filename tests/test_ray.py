@@ -303,3 +303,31 @@ def test_a_ray_collection_with_native_frames_is_the_local_one(tmp_path: Path) ->
     collect(tmp_path / "local", **small)
     collect(tmp_path / "ray", ray=True, **small)
     assert _files(tmp_path / "ray") == _files(tmp_path / "local")
+
+
+def test_workers_writing_into_a_shared_out_give_the_local_dataset(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    small = {"episodes": 4, "horizon": 20, "workers": 2, "formats": "lerobot,hdf5"}
+    collect(tmp_path / "local", **small)
+    collect(tmp_path / "mixed", **{**small, "episodes": 1})  # resumed over Ray below
+    # The driver must not encode or write a frame itself: both are broken in this process
+    # (the workers are other processes and keep theirs).
+    from uavtrack.data import hdf5, lerobot
+
+    def no_frames_here(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the driver encoded frames")
+
+    monkeypatch.setattr(lerobot, "encode_mp4", no_frames_here)
+    monkeypatch.setattr(hdf5, "write_episode", no_frames_here)
+    collect(tmp_path / "shared", ray=True, shared_out=True, **small)
+    assert _files(tmp_path / "shared") == _files(tmp_path / "local")
+    # A resume over Ray with shared writes continues the local start to the same bytes.
+    collect(tmp_path / "mixed", ray=True, shared_out=True, resume=True, **small)
+    assert _files(tmp_path / "mixed") == _files(tmp_path / "local")
+
+
+def test_shared_out_needs_ray(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["collect", "--out", str(tmp_path / "d"), "--episodes", "1", "--shared-out"]
+    assert cli.main(argv) == 2
+    assert "--shared-out lets Ray workers write into --out; give --ray" in capsys.readouterr().err

@@ -178,6 +178,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
         protocol=_protocol(args),
         command=shlex.join(["uavtrack", *getattr(args, "argv", [])]),
         ray=args.ray,
+        shared_out=args.shared_out,
     )
     print(
         f"{result['out']}: {result['episodes']} episodes, {result['frames']} frames "
@@ -474,6 +475,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--overwrite", action="store_true", help="replace the collection in --out")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     _ray_arg(c, "episodes recorded on Ray workers, written here")
+    c.add_argument(
+        "--shared-out",
+        action="store_true",
+        help="with --ray: --out is a path every node sees; the workers write the videos and "
+        "HDF5 files there themselves, this process the parquet and metadata",
+    )
     _protocol_args(c)
     c.set_defaults(func=cmd_collect)
 

@@ -218,12 +218,33 @@ class Worker:
             return Outcome(out, _portable(e), traceback.format_exc())
         return Outcome(out)
 
-    def record(self, specs: list[dict[str, Any]], sources: list[str], native: bool) -> Outcome:
-        """Records collection episodes with the built-in expert (:func:`record_episodes`)."""
+    def record(
+        self,
+        specs: list[dict[str, Any]],
+        sources: list[str],
+        native: bool,
+        shared: tuple[Path, tuple[str, ...], int, list[str]] | None = None,
+    ) -> Outcome:
+        """Records collection episodes with the built-in expert (:func:`record_episodes`).
+
+        With `shared` (the shared dataset folder, its formats, the first episode's number and
+        the episodes' keys), the heavy files are written there (:func:`write_media`) and only
+        the small arrays come back.
+        """
+        from .data.collect import as_recorded_episode
         from .data.episode import record_episodes
+        from .data.media import write_media
 
         try:
-            return Outcome(record_episodes(specs, sources, self.threads, native=native))
+            recs = record_episodes(specs, sources, self.threads, native=native)
+            if shared is not None:
+                root, formats, first, keys = shared
+                for k, (r, key, source) in enumerate(zip(recs, keys, sources, strict=True), first):
+                    r["key"], r["source"] = key, source
+                    r["media"] = write_media(root, as_recorded_episode(k, 0, r), formats)
+                    r["frames"] = None
+                    r.pop("native_frames", None)
+            return Outcome(recs)
         except Exception as e:  # noqa: BLE001 - sent back and raised on the driver
             return Outcome([], _portable(e), traceback.format_exc())
 
@@ -475,12 +496,19 @@ class RaySession:
             self.stats["seconds"] = time.perf_counter() - t0
             self._stop_workers()
 
-    def recorder(self, threads: int) -> tuple[Callable[..., list[dict[str, Any]]], int]:
+    def recorder(
+        self, threads: int, shared: tuple[Path, tuple[str, ...]] | None = None
+    ) -> tuple[Callable[..., list[dict[str, Any]]], int]:
         """A drop-in for :func:`record_episodes` that records on the workers; and its slots.
 
+        Args:
+            threads: CPUs (and recording threads) per worker.
+            shared: ``(dataset folder, formats)`` when the workers write the heavy files
+                into the folder themselves (``--shared-out``).
+
         Returns:
-            ``(record(specs, sources), workers)``: records contiguous shares of the specs on
-            the workers and returns them in order.
+            ``(record(specs, sources, native, first, keys), workers)``: records contiguous
+            shares of the specs on the workers and returns them in order.
         """
         per_worker = threads or self.config.cpus_per_worker
         n = self.start_workers(
@@ -488,11 +516,20 @@ class RaySession:
         )
 
         def record(
-            specs: Sequence[dict[str, Any]], sources: Sequence[str], native: bool = False
+            specs: Sequence[dict[str, Any]],
+            sources: Sequence[str],
+            native: bool = False,
+            first: int = 0,
+            keys: Sequence[str] = (),
         ) -> list[dict]:
             size = -(-len(specs) // n)
             parts = [
-                (list(specs[i : i + size]), list(sources[i : i + size]), native)
+                (
+                    list(specs[i : i + size]),
+                    list(sources[i : i + size]),
+                    native,
+                    None if shared is None else (*shared, first + i, list(keys[i : i + size])),
+                )
                 for i in range(0, len(specs), size)
             ]
             out: list[list[dict[str, Any]]] = [[] for _ in parts]

@@ -411,9 +411,10 @@ class Collector:
     def _record(self, start: int, count: int) -> list[dict[str, Any]]:
         planned = plan_episodes(self.config, start, count)
         specs, sources = [p["spec"] for p in planned], [p["source"] for p in planned]
+        keys = [p["key"] for p in planned]
         native = self.config.native
         if self.recorder is not None:
-            recs = self.recorder(specs, sources, native=native)
+            recs = self.recorder(specs, sources, native=native, first=start, keys=keys)
         else:
             recs = record_episodes(specs, sources, self.workers, native=native)
         for p, r in zip(planned, recs, strict=True):
@@ -449,7 +450,7 @@ def as_recorded_episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpiso
         source=r["source"],
         spec=r["spec"],
         result=r["result"],
-        frames=r["frames"],
+        frames=r.get("frames"),
         state=r["state"],
         action=r["action"],
         plan=r["plan"],
@@ -457,6 +458,7 @@ def as_recorded_episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpiso
         uav_pose=r["uav_pose"],
         tracked=r["tracked"],
         native_frames=r.get("native_frames"),
+        media=r.get("media"),
     )
 
 
@@ -468,6 +470,7 @@ def collect(
     workers: int | None = None,
     progress: bool = False,
     ray: bool | str | RayConfig | None = None,
+    shared_out: bool = False,
     **kwargs: Any,
 ) -> dict[str, Any]:
     """Collects expert episodes into a dataset folder (LeRobot v2.1; see docs/DATASETS.md).
@@ -480,6 +483,10 @@ def collect(
         progress: Show a progress bar (frames/s, ETA).
         ray: Record the episodes on Ray workers (as ``uavtrack.evaluate``'s `ray`); the
             driver writes the files, so the dataset is the same bit for bit.
+        shared_out: With `ray`: `out` is a path every node sees, and the workers write the
+            episodes' videos and HDF5 files there themselves (:mod:`uavtrack.data.media`);
+            the driver writes the parquet and the metadata and commits in order, so the
+            dataset is still the same bit for bit, with the encoding spread over the workers.
         **kwargs: The collection's arguments (:func:`make_config`): ``towns``, ``episodes`` or
             ``frames``, ``mix``, ``seed``, ``formats``, ``allow_unseen``, ``protocol``,
             protocol overrides (``horizon``...), ``command``.
@@ -488,7 +495,7 @@ def collect(
         ``{out, episodes, frames, new_frames, seconds, frames_per_s}``.
 
     Raises:
-        InvalidParameterError: a bad argument (nothing is written).
+        InvalidParameterError: a bad argument (nothing is written); `shared_out` without `ray`.
         DatasetExistsError: `out` is not empty and neither `resume` nor `overwrite` is given.
         DatasetMismatchError: `resume` with other arguments than the stored ones.
         RunFolderError: `out` cannot be created or written, or another collection holds it.
@@ -501,6 +508,10 @@ def collect(
         from ..distributed import resolve_ray
 
         ray_config = resolve_ray(ray)
+    if check_bool("shared_out", shared_out) and ray_config is None:
+        raise InvalidParameterError(
+            "--shared-out lets Ray workers write into --out; give --ray as well"
+        )
     if resume and overwrite:
         raise InvalidParameterError("give --resume or --overwrite, not both")
     n_workers = (os.cpu_count() or 1) if workers is None else workers
@@ -521,7 +532,8 @@ def collect(
             from ..distributed import RaySession
 
             with RaySession(ray_config) as session:
-                record, slots = session.recorder(ray_config.cpus_per_worker)
+                shared = (root.resolve(), config.formats) if shared_out else None
+                record, slots = session.recorder(ray_config.cpus_per_worker, shared)
                 batch = 2 * slots * ray_config.cpus_per_worker
                 collector = Collector(root, config, n_workers, progress, record, batch)
                 return _run(collector, resuming)

@@ -26,9 +26,28 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from .. import _core
+from ..errors import InternalError
 from ..protocol import TICKS_PER_STEP
 
 SOURCES: tuple[str, ...] = ("expert", "perturbed")
+
+
+@dataclass(frozen=True)
+class EpisodeMedia:
+    """An episode's heavy files, already written where it was recorded.
+
+    A Ray worker writing into a shared ``--out`` leaves them under the collection's ``.tmp/``;
+    the writers only move them into place and the driver never holds the frames.
+
+    Attributes:
+        video: The staged MP4 of the LeRobot camera, or None.
+        image_stats: The camera frames' statistics (LeRobot's, before encoding), or None.
+        hdf5: The staged HDF5 file, or None.
+    """
+
+    video: Path | None = None
+    image_stats: dict[str, np.ndarray] | None = None
+    hdf5: Path | None = None
 
 
 @dataclass
@@ -43,7 +62,7 @@ class RecordedEpisode:
         spec: The episode spec; replaying it with `source` gives these rows bit for bit.
         result: The core's episode result (success, termination, steps, measures...).
         frames: uint8 [T, 224, 224, 3], the current policy frame, letterboxed as the harness
-            feeds it (the newest of the 4 history frames).
+            feeds it (the newest of the 4 history frames); None when `media` holds its files.
         state: float32 [T, 4], ``S_t`` (vx, vy, vz in m/s, yaw rate in rad/s, body frame).
         action: float32 [T, 25, 4], the executed chunk (dx, dy, dz in m, dyaw in rad from the
             pose at t, egocentric), as the policy contract's ``actions``.
@@ -54,6 +73,7 @@ class RecordedEpisode:
         tracked: bool [T], whether observation `t` was tracked (row 0: the start preview).
         native_frames: uint8 [T, 600, 800, 3], the same views at the camera's native size
             (the paper's HDF5 resolution), or None when not asked for.
+        media: The files already written from the frames elsewhere (:class:`EpisodeMedia`).
     """
 
     episode_index: int
@@ -62,7 +82,7 @@ class RecordedEpisode:
     source: str
     spec: dict[str, Any]
     result: dict[str, Any]
-    frames: np.ndarray
+    frames: np.ndarray | None
     state: np.ndarray
     action: np.ndarray
     plan: np.ndarray
@@ -70,11 +90,20 @@ class RecordedEpisode:
     uav_pose: np.ndarray
     tracked: np.ndarray
     native_frames: np.ndarray | None = None
+    media: EpisodeMedia | None = None
 
     @property
     def length(self) -> int:
         """The number of rows (5 Hz frames)."""
         return int(self.tracked.shape[0])
+
+    def camera(self) -> np.ndarray:
+        """The policy frames; only an episode whose files were not written elsewhere has them."""
+        if self.frames is None:
+            raise InternalError(
+                f"episode {self.episode_index}'s frames stayed where it was recorded"
+            )
+        return self.frames
 
     @property
     def instruction(self) -> str:

@@ -61,11 +61,25 @@ def episode_path(root: Path, episode_index: int) -> Path:
     return root / FOLDER / f"episode_{episode_index}.hdf5"
 
 
+def staged_path(root: Path, episode_index: int) -> Path:
+    """Where an episode's file is written before its commit moves it to :func:`episode_path`."""
+    return tmp_dir(root) / f"episode_{episode_index}.hdf5"
+
+
+def stage_file(root: Path, episode: RecordedEpisode) -> Path:
+    """Writes an episode's file to its staged path; returns the path."""
+    path = staged_path(root, episode.episode_index)
+    path.parent.mkdir(exist_ok=True)
+    write_episode(path, episode)
+    return path
+
+
 def write_episode(path: Path, episode: RecordedEpisode) -> None:
     """Writes one episode's HDF5 file at `path` (see the module docstring for the schema)."""
-    n = episode.frames.shape[0]
+    frames = episode.camera()
+    n = frames.shape[0]
     with h5py.File(path, "w") as f:
-        _camera(f, "Observations/Images", episode.frames)
+        _camera(f, "Observations/Images", frames)
         if episode.native_frames is not None:
             _camera(f, "Observations/ImagesNative", episode.native_frames)
         f.create_dataset("State", data=episode.state)
@@ -169,12 +183,12 @@ class Hdf5Writer:
         root = self.root
 
         def job() -> StagedHdf5:
-            tmp = tmp_dir(root)
-            tmp.mkdir(exist_ok=True)
             k = episode.episode_index
-            staged = StagedHdf5(k, tmp / f"episode_{k}.hdf5", episode_path(root, k))
+            staged = StagedHdf5(k, staged_path(root, k), episode_path(root, k))
+            if episode.media is not None and episode.media.hdf5 is not None:
+                return staged  # written where it was recorded
             try:
-                write_episode(staged.tmp, episode)
+                stage_file(root, episode)
             except BaseException:
                 self.discard(staged)
                 raise

@@ -39,7 +39,7 @@ from ..errors import DamagedRunError
 from ..protocol import CHUNK_LEN, POLICY_FRAME
 from ..runs import dumps, write_json
 from .episode import RecordedEpisode, remove_uncommitted, tmp_dir
-from .stats import episode_stats, serialize
+from .stats import episode_stats, image_stats, serialize
 from .video import encode_mp4, video_info
 
 CODEBASE_VERSION = "v2.1"
@@ -206,6 +206,22 @@ def video_path(episode_index: int, key: str = CAMERA_KEY) -> str:
     )
 
 
+def staged_video_path(root: Path, episode_index: int) -> Path:
+    """Where an episode's MP4 is written before its commit moves it to :func:`video_path`."""
+    return tmp_dir(root) / f"episode_{episode_index:06d}.mp4"
+
+
+def stage_video(root: Path, episode_index: int, frames: np.ndarray) -> dict[str, np.ndarray]:
+    """Encodes an episode's camera to its staged MP4; returns the frames' statistics.
+
+    The statistics are taken from the frames before encoding, as lerobot takes them.
+    """
+    path = staged_video_path(root, episode_index)
+    path.parent.mkdir(exist_ok=True)
+    encode_mp4(frames, path, FPS)
+    return image_stats(frames)
+
+
 def empty_info() -> dict[str, Any]:
     """``meta/info.json`` of a dataset without episodes."""
     return {
@@ -348,7 +364,8 @@ class LeRobotWriter:
             k = episode.episode_index
             tmp = tmp_dir(root)
             tmp.mkdir(exist_ok=True)
-            video_tmp = tmp / f"episode_{k:06d}.mp4"
+            media = episode.media
+            video_tmp = staged_video_path(root, k)
             data_tmp = tmp / f"episode_{k:06d}.parquet"
             staged = StagedLeRobot(
                 k,
@@ -360,10 +377,13 @@ class LeRobotWriter:
                 {},
             )
             try:
-                encode_mp4(episode.frames, video_tmp, FPS)
+                if media is not None and media.video is not None and media.image_stats:
+                    camera_stats = media.image_stats  # encoded where it was recorded
+                else:
+                    camera_stats = stage_video(root, k, episode.camera())
                 columns = episode_columns(episode, task_index)
                 pq.write_table(episode_table(columns), data_tmp)
-                stats = episode_stats(columns, {CAMERA_KEY: episode.frames})
+                stats = episode_stats(columns, {}) | {CAMERA_KEY: camera_stats}
             except BaseException:
                 self.discard(staged)
                 raise
