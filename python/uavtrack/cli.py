@@ -288,6 +288,31 @@ def cmd_prompts(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _model_command(module: str, handler: str) -> Any:
+    """A handler of ``uavtrack.model`` (train, export), imported only when run: it needs torch."""
+    import importlib
+
+    try:
+        return getattr(importlib.import_module(f"uavtrack.model.{module}"), handler)
+    except ModuleNotFoundError as e:
+        if e.name and e.name.split(".")[0] in ("torch", "safetensors", "onnxscript"):
+            raise InvalidParameterError(
+                f"this command needs {e.name}; install the training extra: "
+                "pip install 'uavtrack[train]'"
+            ) from e
+        raise
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Trains the reference model from a config file (needs ``uavtrack[train]``)."""
+    return int(_model_command("training", "cmd_train")(args))
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Exports a checkpoint to a contract-v1 ONNX file (needs ``uavtrack[train]``)."""
+    return int(_model_command("export", "cmd_export")(args))
+
+
 def version_text() -> str:
     """``uavtrack --version``: the installed package's version and the Rust core's."""
     from importlib.metadata import PackageNotFoundError, version
@@ -388,6 +413,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("towns", help="list the towns")
     t.set_defaults(func=cmd_towns)
+
+    tr = sub.add_parser("train", help="train the reference model from a config (needs [train])")
+    tr.add_argument("config", help="a config file, e.g. configs/vla.toml")
+    tr.add_argument("--out", help="the training folder (default runs/<name>)")
+    tr.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tr.set_defaults(func=cmd_train)
+
+    ex = sub.add_parser("export", help="export a checkpoint to ONNX, contract v1 (needs [train])")
+    ex.add_argument("checkpoint", help="a checkpoint .safetensors or a training folder")
+    ex.add_argument("--out", default="model.onnx", help="the .onnx file to write")
+    ex.add_argument("--raw-weights", action="store_true", help="export the raw, not EMA weights")
+    ex.add_argument("--no-check", action="store_true", help="skip the torch/onnxruntime parity")
+    ex.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
+    ex.set_defaults(func=cmd_export)
     return p
 
 

@@ -1,0 +1,291 @@
+"""The reference UAV-Track VLA in torch: encoders, temporal compression, fusion, two heads.
+
+Inputs are exactly the harness's (contract v1): ``images`` uint8 ``[B, 4, 224, 224, 3]``
+(letterboxed, frames t-3 .. t), ``state`` ``[B, 4]``, ``instruction_ids`` / ``_mask``
+``[B, L]`` and ``noise`` ``[B, 25, 4]``. In order:
+
+1. :class:`VisualEncoder`: EfficientNet-Lite0 up to a stage gives N tokens per frame; the
+   current frame keeps N, each history frame goes through one bias-free linear map over the
+   token axis, N -> ceil(N / 4) (the temporal compression net); a learnable positional
+   embedding over all visual tokens, initialised to zeros, is added.
+2. The instruction through MiniLM (or its static table), projected to the width D; S_t as
+   one token.
+3. A pre-LN transformer over [visual, instruction, state] tokens (the fusion).
+4. :class:`GroundingHead`: one learnable query ~ N(0, 0.02) pools the fused tokens by
+   cross-attention, a 2-layer GELU MLP predicts P_t (Xavier-uniform weights, zero biases).
+5. :class:`ActionExpert`: flow matching as pi0: velocity of ``x_t = t * noise + (1 - t) *
+   actions`` given a sinusoidal time embedding, attending to the fused tokens; 10 Euler steps
+   from ``noise`` (t = 1) to the actions (t = 0) at inference.
+
+State, actions and pose are normalised by :class:`~.normalization.Normalizer` inside.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ..protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, STATE_DIM, TARGET_POSE_DIM
+from .configuration import POLICY_FRAME, ModelConfig
+from .layers import Attention, Block, Mlp, key_bias, sincos_time
+from .normalization import Normalizer
+from .text import WIDTH as TEXT_WIDTH
+from .text import build_text_encoder
+from .vision import STAGES, EfficientNetLite0, load_pretrained, output_side
+
+TIME_MIN = 1e-3  # flow times are drawn in (0.001, 1), as openpi
+
+
+def resize_frames(x: Tensor, size: int) -> Tensor:
+    """Float frames ``[N, 3, 224, 224]`` to `size`: box averaging for a divisor, else bilinear."""
+    if size == POLICY_FRAME:
+        return x
+    if POLICY_FRAME % size == 0:
+        return F.avg_pool2d(x, POLICY_FRAME // size)
+    return F.interpolate(x, size=(size, size), mode="bilinear", align_corners=False)
+
+
+class VisualEncoder(nn.Module):
+    """Four frames to visual tokens ``[B, T_v, D]``: 3 compressed history frames, then t."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        backbone = EfficientNetLite0()
+        if cfg.pretrained_vision:
+            load_pretrained(backbone)
+        backbone.truncate(cfg.vision_stage)
+        self.backbone = backbone
+        _, channels, stride = STAGES[cfg.vision_stage]
+        side = output_side(cfg.image_size, stride)
+        self.tokens_per_frame = side * side
+        n = self.tokens_per_frame
+        self.history_tokens = (
+            math.ceil(n / cfg.compression_ratio) if cfg.temporal_compression else n
+        )
+        self.compress: nn.Linear | None = None
+        if cfg.temporal_compression:
+            self.compress = nn.Linear(n, self.history_tokens, bias=False)
+        self.num_tokens = n + (HISTORY_FRAMES - 1) * self.history_tokens
+        self.proj = nn.Linear(channels, cfg.hidden)
+        self.pos_embedding = nn.Parameter(torch.zeros(1, self.num_tokens, cfg.hidden))
+        if cfg.freeze_vision:
+            self.backbone.requires_grad_(False)
+
+    def train(self, mode: bool = True) -> VisualEncoder:
+        """As ``nn.Module.train``, but the backbone's batch norm keeps its ImageNet statistics."""
+        super().train(mode)
+        self.backbone.eval()
+        return self
+
+    def forward(self, images: Tensor) -> Tensor:
+        """uint8 ``[B, 4, 224, 224, 3]`` to tokens ``[B, T_v, D]`` (history first, oldest first)."""
+        b = images.shape[0]
+        frames = HISTORY_FRAMES
+        x = images.reshape(b * frames, POLICY_FRAME, POLICY_FRAME, 3).permute(0, 3, 1, 2)
+        x = resize_frames(x.to(torch.float32), self.cfg.image_size)
+        f = self.backbone.features(self.backbone.normalize(x), self.cfg.vision_stage)
+        f = self.proj(f.flatten(2).transpose(1, 2))  # [B*4, N, D]
+        f = f.reshape(b, frames, self.tokens_per_frame, -1)
+        history = f[:, : frames - 1]
+        if self.compress is not None:
+            history = self.compress(history.transpose(2, 3)).transpose(2, 3)
+        tokens = torch.cat([history.flatten(1, 2), f[:, frames - 1]], dim=1)
+        return tokens + self.pos_embedding
+
+
+class GroundingHead(nn.Module):
+    """Cross-attention pooling with one learnable query, then a 2-layer GELU MLP -> P_t."""
+
+    def __init__(self, width: int, heads: int) -> None:
+        super().__init__()
+        self.query = nn.Parameter(torch.empty(1, 1, width))
+        self.attn = Attention(width, heads)
+        self.mlp = Mlp(width, width, TARGET_POSE_DIM)
+        nn.init.normal_(self.query, std=0.02)
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.xavier_uniform_(m.weight)
+                nn.init.zeros_(m.bias)
+
+    def forward(self, hidden: Tensor, bias: Tensor) -> Tensor:
+        """The normalised pose ``[B, 4]`` from fused tokens ``[B, T, D]``."""
+        q = self.query.expand(hidden.shape[0], -1, -1)
+        return self.mlp(self.attn(q, hidden, bias)[:, 0])
+
+
+class ActionExpert(nn.Module):
+    """The flow-matching velocity field over the 25 action tokens, attending to the context."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        w = cfg.action_hidden
+        self.width = w
+        self.action_in = nn.Linear(ACTION_DIM, w)
+        self.time_in = nn.Linear(2 * w, w)
+        self.time_out = nn.Linear(w, w)
+        self.position = nn.Parameter(torch.empty(1, CHUNK_LEN, w))
+        nn.init.normal_(self.position, std=0.02)
+        self.context = nn.Linear(cfg.hidden, w)
+        self.blocks = nn.ModuleList(
+            Block(w, cfg.heads, cfg.mlp_ratio, cfg.dropout, cross_width=w)
+            for _ in range(cfg.action_layers)
+        )
+        self.norm = nn.LayerNorm(w)
+        self.out = nn.Linear(w, ACTION_DIM)
+
+    def prepare(self, hidden: Tensor) -> list[tuple[Tensor, Tensor]]:
+        """Each block's cross-attention keys and values, computed once for all Euler steps."""
+        ctx = self.context(hidden)
+        out = []
+        for block in self.blocks:
+            assert isinstance(block, Block) and block.cross is not None
+            out.append(block.cross.project_kv(ctx))
+        return out
+
+    def forward(
+        self, x_t: Tensor, t: Tensor, kv: list[tuple[Tensor, Tensor]], bias: Tensor
+    ) -> Tensor:
+        """The velocity ``[B, 25, 4]`` at noisy actions `x_t` and times `t` ``[B]``."""
+        a = self.action_in(x_t)
+        te = sincos_time(t, self.width)[:, None, :].expand(-1, CHUNK_LEN, -1)
+        h = self.time_out(F.silu(self.time_in(torch.cat([a, te], dim=-1)))) + self.position
+        for block, cached in zip(self.blocks, kv, strict=True):
+            h = block(h, cross_kv=cached, context_bias=bias)
+        return self.out(self.norm(h))
+
+
+def sample_time(batch: int, generator: torch.Generator | None = None) -> Tensor:
+    """Flow times ``t ~ Beta(1.5, 1)`` scaled into (0.001, 1) (openpi), ``[batch]``.
+
+    Beta(a, 1) has the CDF x^a, so t = u^(1/a) of a uniform u: seedable by `generator`.
+    """
+    u = torch.rand(batch, generator=generator)
+    return u.pow(1.0 / 1.5) * (1.0 - TIME_MIN) + TIME_MIN
+
+
+def flow_pair(actions: Tensor, noise: Tensor, t: Tensor) -> tuple[Tensor, Tensor]:
+    """``x_t = t * noise + (1 - t) * actions`` and its target velocity ``noise - actions``."""
+    tt = t[:, None, None]
+    return tt * noise + (1.0 - tt) * actions, noise - actions
+
+
+class UavTrackVLA(nn.Module):
+    """The reference model (see the module docstring); :meth:`forward` is the policy."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        d = cfg.hidden
+        self.normalizer = Normalizer()
+        self.vision = VisualEncoder(cfg)
+        self.text: nn.Module | None = None
+        if cfg.language:
+            self.text = build_text_encoder(cfg.text_encoder, cfg.max_tokens, cfg.pretrained_text)
+            if cfg.freeze_text:
+                self.text.requires_grad_(False)
+            self.text_proj = nn.Linear(TEXT_WIDTH, d)
+        self.state_proj = nn.Linear(STATE_DIM, d)
+        # one embedding per modality (visual, instruction, state)
+        self.modality = nn.Parameter(torch.empty(3, d))
+        nn.init.normal_(self.modality, std=0.02)
+        self.fusion = nn.ModuleList(
+            Block(d, cfg.heads, cfg.mlp_ratio, cfg.dropout) for _ in range(cfg.fusion_layers)
+        )
+        self.fusion_norm = nn.LayerNorm(d)
+        self.head: GroundingHead | None = GroundingHead(d, cfg.heads) if cfg.aux_head else None
+        self.expert = ActionExpert(cfg)
+
+    @property
+    def num_visual_tokens(self) -> int:
+        """Visual tokens per sample (the paper's 448; N + 3 * ceil(N / 4) here)."""
+        return self.vision.num_tokens
+
+    def encode(
+        self, images: Tensor, state: Tensor, ids: Tensor, mask: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """Fused tokens ``[B, T, D]`` and their attention bias ``[B, 1, 1, T]``."""
+        b = images.shape[0]
+        parts = [self.vision(images) + self.modality[0]]
+        masks = [torch.ones(b, parts[0].shape[1], dtype=torch.int64, device=images.device)]
+        if self.text is not None:
+            words = self.text_proj(self.text(ids, mask)) + self.modality[1]
+            parts.append(words)
+            masks.append(mask.to(torch.int64))
+        s = self.state_proj(self.normalizer.normalize("state", state)) + self.modality[2]
+        parts.append(s[:, None, :])
+        masks.append(torch.ones(b, 1, dtype=torch.int64, device=images.device))
+        h = torch.cat(parts, dim=1)
+        bias = key_bias(torch.cat(masks, dim=1), h.dtype)
+        for block in self.fusion:
+            h = block(h, bias)
+        return self.fusion_norm(h), bias
+
+    def sample(self, hidden: Tensor, bias: Tensor, noise: Tensor) -> Tensor:
+        """Normalised actions from `noise` by ``euler_steps`` Euler steps from t = 1 to 0."""
+        kv = self.expert.prepare(hidden)
+        steps = self.cfg.euler_steps
+        dt = -1.0 / steps
+        x = noise
+        for k in range(steps):
+            t = torch.full((noise.shape[0],), 1.0 + k * dt, device=noise.device)
+            x = x + dt * self.expert(x, t, kv, bias)
+        return x
+
+    def forward(
+        self, images: Tensor, state: Tensor, ids: Tensor, mask: Tensor, noise: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """The policy: actions ``[B, 25, 4]`` and target pose ``[B, 4]``, physical units.
+
+        Without the grounding head the pose is zeros (the export then leaves it out).
+        """
+        hidden, bias = self.encode(images, state, ids, mask)
+        actions = self.normalizer.denormalize("actions", self.sample(hidden, bias, noise))
+        if self.head is None:
+            pose = torch.zeros(images.shape[0], TARGET_POSE_DIM, device=images.device)
+        else:
+            pose = self.normalizer.denormalize("target_pose", self.head(hidden, bias))
+        return actions, pose
+
+    def losses(
+        self,
+        batch: dict[str, Tensor],
+        noise: Tensor,
+        t: Tensor,
+        pos_weight: float = 2.0,
+        flow_weight: float = 0.1,
+    ) -> dict[str, Tensor]:
+        """``loss = pos_weight * L_pos + flow_weight * L_flow`` and its parts (MSE each).
+
+        Args:
+            batch: ``images``, ``state``, ``ids``, ``mask``, ``actions`` (physical) and
+                ``target_pose`` (physical; read only with the grounding head).
+            noise: Standard-normal noise ``[B, 25, 4]``.
+            t: Flow times ``[B]`` (:func:`sample_time`).
+            pos_weight: The weight of L_pos (the paper's 2).
+            flow_weight: The weight of L_flow (the paper's 0.1).
+        """
+        hidden, bias = self.encode(batch["images"], batch["state"], batch["ids"], batch["mask"])
+        target = self.normalizer.normalize("actions", batch["actions"])
+        x_t, u = flow_pair(target, noise, t)
+        flow = F.mse_loss(self.expert(x_t, t, self.expert.prepare(hidden), bias), u)
+        out = {"flow": flow}
+        if self.head is not None:
+            pose = self.normalizer.normalize("target_pose", batch["target_pose"])
+            out["pos"] = F.mse_loss(self.head(hidden, bias), pose)
+            out["loss"] = pos_weight * out["pos"] + flow_weight * flow
+        else:
+            out["loss"] = flow_weight * flow
+        return out
+
+
+def count_parameters(module: nn.Module) -> dict[str, Any]:
+    """Parameters per top-level part, and trainable / all in total."""
+    parts = {name: sum(p.numel() for p in m.parameters()) for name, m in module.named_children()}
+    total = sum(p.numel() for p in module.parameters())
+    trainable = sum(p.numel() for p in module.parameters() if p.requires_grad)
+    return {"parts": parts, "total": total, "trainable": trainable}

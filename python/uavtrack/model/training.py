@@ -1,0 +1,351 @@
+"""``uavtrack train CONFIG.toml``: the reference model's training loop.
+
+AdamW with gradient clipping, linear warm-up then cosine decay, an EMA of the weights,
+``loss = 2 * L_pos + 0.1 * L_flow``, micro-batches accumulated to the global batch. Every
+random draw is a function of the seed and the step (the data order: one permutation per
+epoch; noise, flow times and augmentation: a generator seeded per step), so that a
+training resumed from a checkpoint (``--resume``) continues exactly as if it had never
+stopped. Writes to its folder: ``metrics.csv``, ``curves.png``, ``checkpoints/`` (safetensors
+every few minutes and at the end; ``latest.safetensors`` is the newest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from ..errors import InvalidParameterError
+from ..onnx_policy import pad_tokens
+from .augment import augment
+from .checkpoint import LATEST, load_checkpoint, optimizer_state, save_checkpoint
+from .configuration import Config, load_config
+from .datasets import TrainingDataset, check_batch, dataset_fingerprint, open_datasets
+from .modeling import UavTrackVLA, count_parameters, sample_time
+from .normalization import compute_stats
+from .plotting import plot_curves
+from .text import PAD_ID, tokenizer_json
+
+METRICS = ("step", "loss", "pos", "flow", "lr", "grad_norm", "ema_decay", "seconds")
+STEP_SEED = 1_000_003  # step k's generator is seeded with seed * STEP_SEED + k
+
+
+def learning_rate(step: int, config: Config) -> float:
+    """The learning rate of `step` (0-based): linear warm-up, then cosine to ``min_lr``."""
+    t = config.train
+    warmup = int(round(t.warmup_fraction * t.steps))
+    if step < warmup:
+        return t.lr * (step + 1) / warmup
+    progress = (step - warmup) / max(1, t.steps - warmup)
+    return t.min_lr + 0.5 * (t.lr - t.min_lr) * (1.0 + math.cos(math.pi * min(progress, 1.0)))
+
+
+def sample_indices(seed: int, rows: int, start: int, count: int) -> np.ndarray:
+    """Samples ``start .. start + count`` of the endless stream of per-epoch permutations."""
+    out = np.empty(count, dtype=np.int64)
+    k = start
+    while k < start + count:
+        epoch, offset = divmod(k, rows)
+        perm = np.random.default_rng([seed, epoch]).permutation(rows)
+        take = min(rows - offset, start + count - k)
+        out[k - start : k - start + take] = perm[offset : offset + take]
+        k += take
+    return out
+
+
+class Ema:
+    """An exponential moving average of a model's floating-point state (weights and buffers).
+
+    The decay warms up as ``min(decay, (1 + n) / (10 + n))`` after n updates, so that a
+    short run's EMA is not mostly its random initialisation.
+    """
+
+    def __init__(self, model: nn.Module, decay: float) -> None:
+        self.decay = decay
+        self.shadow = {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+    def decay_at(self, updates: int) -> float:
+        """The decay used for update number `updates` (0-based)."""
+        return min(self.decay, (1.0 + updates) / (10.0 + updates))
+
+    @torch.no_grad()
+    def update(self, model: nn.Module, updates: int) -> float:
+        """Moves the average towards `model`; returns the decay used."""
+        d = self.decay_at(updates)
+        for key, value in model.state_dict().items():
+            shadow = self.shadow[key]
+            if value.dtype.is_floating_point:
+                shadow.mul_(d).add_(value.detach(), alpha=1.0 - d)
+            else:
+                shadow.copy_(value)
+        return d
+
+
+class Tokens:
+    """Instructions to padded ids and masks with MiniLM's tokenizer (each text encoded once)."""
+
+    def __init__(self, max_tokens: int) -> None:
+        from tokenizers import Tokenizer
+
+        self.tokenizer = Tokenizer.from_str(tokenizer_json(max_tokens))
+        self.cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def __call__(self, texts: list[str]) -> tuple[Tensor, Tensor]:
+        """``ids`` and ``mask`` int64 ``[B, L]``, padded to the longest text."""
+        rows = []
+        for text in texts:
+            if text not in self.cache:
+                enc = self.tokenizer.encode(text)
+                self.cache[text] = (np.asarray(enc.ids), np.asarray(enc.attention_mask))
+            rows.append(self.cache[text])
+        ids, mask = pad_tokens([r[0] for r in rows], [r[1] for r in rows], PAD_ID)
+        return torch.from_numpy(ids), torch.from_numpy(mask)
+
+
+@dataclass
+class TrainState:
+    """Everything the loop carries between steps."""
+
+    model: UavTrackVLA
+    ema: Ema
+    optimizer: torch.optim.Optimizer
+    params: list[nn.Parameter]
+    step: int = 0
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+
+def build_optimizer(model: nn.Module, config: Config) -> tuple[torch.optim.Optimizer, list]:
+    """AdamW over the trainable parameters: weight decay on matrices, none on the rest."""
+    t = config.train
+    decay: list[nn.Parameter] = []
+    plain: list[nn.Parameter] = []
+    for p in model.parameters():
+        if p.requires_grad:
+            (decay if p.ndim >= 2 else plain).append(p)
+    groups = [
+        {"params": decay, "weight_decay": t.weight_decay},
+        {"params": plain, "weight_decay": 0.0},
+    ]
+    opt = torch.optim.AdamW(groups, lr=t.lr, betas=t.betas, foreach=False)
+    return opt, decay + plain
+
+
+def normalization_stats(dataset: TrainingDataset, config: Config) -> dict:
+    """State, label and pose statistics over (up to) ``stats_samples`` rows of the dataset."""
+    n = min(len(dataset), config.train.stats_samples)
+    idx = np.sort(np.random.default_rng([config.seed, 7]).choice(len(dataset), n, replace=False))
+    stacked: dict[str, list[np.ndarray]] = {"state": [], "actions": [], "target_pose": []}
+    for start in range(0, n, 256):
+        b = dataset.batch(idx[start : start + 256])
+        check_batch(b, config.train.label, config.model.aux_head)
+        stacked["state"].append(b["state"])
+        stacked["actions"].append(b[config.train.label])
+        if "target_pose" in b:
+            stacked["target_pose"].append(b["target_pose"])
+    return compute_stats({k: np.concatenate(v) for k, v in stacked.items() if v})
+
+
+def _to_tensors(raw: dict[str, Any], tokens: Tokens, label: str, g: torch.Generator | None) -> dict:
+    images = torch.from_numpy(np.ascontiguousarray(raw["images"]))
+    if g is not None:
+        images = augment(images, g)
+    ids, mask = tokens(list(raw["instruction"]))
+    out = {
+        "images": images,
+        "state": torch.from_numpy(np.asarray(raw["state"], dtype=np.float32)),
+        "actions": torch.from_numpy(np.asarray(raw[label], dtype=np.float32)),
+        "ids": ids,
+        "mask": mask,
+    }
+    if "target_pose" in raw:
+        out["target_pose"] = torch.from_numpy(np.asarray(raw["target_pose"], dtype=np.float32))
+    return out
+
+
+def train_step(
+    state: TrainState, dataset: TrainingDataset, tokens: Tokens, config: Config
+) -> dict[str, float]:
+    """One optimiser step over the global batch (micro-batches accumulated)."""
+    t = config.train
+    step = state.step
+    lr = learning_rate(step, config)
+    for group in state.optimizer.param_groups:
+        group["lr"] = lr
+    g = torch.Generator().manual_seed(config.seed * STEP_SEED + step)
+    torch.manual_seed(config.seed * STEP_SEED + step)  # dropout, if any
+    accum = t.batch_size // t.micro_batch
+    state.model.train()
+    state.optimizer.zero_grad(set_to_none=True)
+    sums = {"loss": 0.0, "pos": 0.0, "flow": 0.0}
+    for m in range(accum):
+        idx = sample_indices(
+            config.seed, len(dataset), step * t.batch_size + m * t.micro_batch, t.micro_batch
+        )
+        batch = _to_tensors(dataset.batch(idx), tokens, t.label, g if t.augment else None)
+        noise = torch.randn(t.micro_batch, *batch["actions"].shape[1:], generator=g)
+        out = state.model.losses(
+            batch, noise, sample_time(t.micro_batch, g), t.pos_weight, t.flow_weight
+        )
+        (out["loss"] / accum).backward()  # type: ignore[no-untyped-call]
+        for key in sums:
+            if key in out:
+                sums[key] += float(out[key].detach()) / accum
+    norm = torch.nn.utils.clip_grad_norm_(state.params, t.grad_clip)
+    state.optimizer.step()
+    decay = state.ema.update(state.model, step)
+    state.step += 1
+    return sums | {"lr": lr, "grad_norm": float(norm), "ema_decay": decay}
+
+
+def _write_metrics(path: Path, rows: list[dict[str, Any]]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=METRICS)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _read_metrics(path: Path, upto: int) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return [r for r in csv.DictReader(f) if int(r["step"]) <= upto]
+
+
+def _start(config: Config, out: Path, resume: bool, dataset: TrainingDataset) -> TrainState:
+    """A fresh training state, or the one of ``out``'s latest checkpoint."""
+    torch.manual_seed(config.seed)
+    model = UavTrackVLA(config.model)
+    latest = out / "checkpoints" / LATEST
+    if resume and latest.is_file():
+        ckpt = load_checkpoint(latest)
+        if ckpt.config.to_dict() != config.to_dict():
+            raise InvalidParameterError(
+                f"{latest} was trained with another config; resume with the same file or "
+                "start a new folder"
+            )
+        model.load_state_dict(ckpt.state("model"), strict=True)
+        opt, params = build_optimizer(model, config)
+        opt.load_state_dict(optimizer_state(ckpt, opt))
+        ema = Ema(model, config.train.ema_decay)
+        ema.shadow = {k: v.clone() for k, v in ckpt.state("ema").items()}
+        rows = _read_metrics(out / "metrics.csv", ckpt.step)
+        return TrainState(model, ema, opt, params, ckpt.step, rows)
+    if resume:
+        print(f"no checkpoint in {out / 'checkpoints'}; starting from step 0")
+    model.normalizer.set_stats(normalization_stats(dataset, config))
+    opt, params = build_optimizer(model, config)
+    return TrainState(model, Ema(model, config.train.ema_decay), opt, params)
+
+
+def train(
+    config: Config,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    dataset: TrainingDataset | None = None,
+    stop_after: int | None = None,
+    progress: bool = True,
+) -> TrainState:
+    """Trains the model of `config`, writing metrics, curves and checkpoints into `out`.
+
+    Args:
+        config: The config (``uavtrack.model.load_config``).
+        out: The training folder.
+        resume: Continue from ``out``'s latest checkpoint (same config, same data order).
+        dataset: Train on this instead of ``config.train.datasets``.
+        stop_after: Stop (with a checkpoint) after this many steps in all, as if killed;
+            for tests of resuming.
+        progress: Show a progress bar with loss, learning rate and ETA.
+    """
+    from tqdm import tqdm
+
+    if config.train.threads:
+        torch.set_num_threads(config.train.threads)
+    folder = Path(out)
+    (folder / "checkpoints").mkdir(parents=True, exist_ok=True)
+    data = dataset if dataset is not None else open_datasets(config.dataset_paths())
+    fingerprint = dataset_fingerprint(data)
+    state = _start(config, folder, resume, data)
+    tokens = Tokens(config.model.max_tokens)
+    end = min(config.train.steps, stop_after) if stop_after is not None else config.train.steps
+    (folder / "config.toml").write_text(_toml(config))
+    params = count_parameters(state.model)
+    print(
+        f"{config.name}: {params['total']:,} parameters ({params['trainable']:,} trainable), "
+        f"{state.model.num_visual_tokens} visual tokens, {len(data):,} samples"
+    )
+    last_save, t0 = time.monotonic(), time.monotonic()
+    bar = tqdm(total=config.train.steps, initial=state.step, disable=not progress, unit="step")
+    while state.step < end:
+        m = train_step(state, data, tokens, config)
+        if state.step % config.train.log_every == 0 or state.step == end:
+            state.rows.append(
+                {"step": state.step, "seconds": round(time.monotonic() - t0, 2)}
+                | {k: m[k] for k in METRICS if k in m}
+            )
+            _write_metrics(folder / "metrics.csv", state.rows)
+            bar.set_postfix(loss=f"{m['loss']:.4f}", lr=f"{m['lr']:.2e}")
+        bar.update(1)
+        if time.monotonic() - last_save > 60 * config.train.checkpoint_minutes:
+            _save(state, folder, config, fingerprint)
+            last_save = time.monotonic()
+    bar.close()
+    _save(state, folder, config, fingerprint)
+    if state.rows:
+        plot_curves(state.rows, folder / "curves.png", title=config.name)
+    return state
+
+
+def _save(state: TrainState, folder: Path, config: Config, fingerprint: dict[str, Any]) -> None:
+    ckpts = folder / "checkpoints"
+    path = save_checkpoint(
+        ckpts / f"step-{state.step:07d}.safetensors",
+        config,
+        state.step,
+        state.model,
+        state.ema.shadow,
+        state.optimizer,
+        fingerprint,
+    )
+    (ckpts / LATEST).unlink(missing_ok=True)
+    (ckpts / LATEST).hardlink_to(path)
+
+
+def _toml(config: Config) -> str:
+    """The config as TOML text (written beside the run for reference)."""
+    lines = [f"name = {_value(config.name)}", f"seed = {config.seed}"]
+    for section, table in config.to_dict().items():
+        if isinstance(table, dict):
+            lines.append(f"\n[{section}]")
+            lines += [f"{k} = {_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """``uavtrack train CONFIG.toml [--out DIR] [--resume]``."""
+    config = load_config(args.config)
+    out = Path(args.out) if args.out else Path("runs") / config.name
+    state = train(config, out, resume=args.resume, progress=not args.no_progress)
+    print(
+        f"trained {config.name} to step {state.step}; checkpoints in {out / 'checkpoints'}; "
+        f"export with: uavtrack export {out} --out {config.name}.onnx"
+    )
+    return 0
