@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -149,7 +151,10 @@ def export_model(
         "noise": {0: batch},
     }
     outputs = ["actions"] + (["target_pose"] if model.head is not None else [])
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+        # the exporter's notes on merged axis names and on torchvision's absent ops
+        warnings.filterwarnings("ignore", message=".*axis name", category=UserWarning)
+        logging.getLogger("torch.onnx").setLevel(logging.ERROR)
         raw = Path(tmp) / "raw.onnx"
         torch.onnx.export(
             ContractModule(model).eval(),
