@@ -1,0 +1,147 @@
+"""Reference-model latency: batch-1 step inference, onnxruntime against torch eager.
+
+For a few input sizes, token stages and text encoders, builds the reference model (the
+pretrained weights; latency does not depend on training), exports it under contract v1 and
+times one policy call at batch 1 (4 frames, state, a real instruction, noise; 10 Euler
+steps) in onnxruntime and in torch eager, alternating the two call by call so that both see
+the same machine load. Writes the table into BENCHMARKS.md (needs ``uavtrack[train]``).
+
+    python benchmarks/model_bench.py [--threads 2] [--iters 200] [--variants default,static]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from sections import write_section  # noqa: E402
+
+# name -> ModelConfig fields that differ from the defaults (configs/vla.toml)
+LIGHT = {"fusion_layers": 3, "action_hidden": 128, "action_layers": 2}
+VARIANTS: dict[str, dict[str, object]] = {
+    "wide": {"fusion_layers": 4, "action_hidden": 256, "action_layers": 3},
+    "light": LIGHT,
+    "light-static": LIGHT | {"text_encoder": "static"},
+    "light-head": LIGHT | {"vision_stage": "head"},
+    "light-224-stride32": LIGHT | {"image_size": 224, "vision_stage": "stride32"},
+}
+PROMPT = "Track the adult female pedestrian at a long distance."
+
+
+def _quantiles(times: list[float]) -> dict[str, float]:
+    ms = 1e3 * np.asarray(times)
+    return {q: float(np.percentile(ms, p)) for q, p in (("p50", 50), ("p95", 95), ("p99", 99))}
+
+
+def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
+    """Exports one variant and times it in onnxruntime and torch, call by call."""
+    import onnxruntime as ort
+    import torch
+
+    from uavtrack.model import Config, ModelConfig
+    from uavtrack.model.export import export_model
+    from uavtrack.model.modeling import UavTrackVLA, count_parameters
+
+    cfg = replace(ModelConfig(), **VARIANTS[name])  # type: ignore[arg-type]
+    torch.manual_seed(0)
+    model = UavTrackVLA(cfg).eval()
+    path = tmp / f"{name}.onnx"
+    export_model(model, path, Config(name=f"bench-{name}", model=cfg))
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    policy_tok = __import__("uavtrack").OnnxPolicy(path)
+    ids, mask = (a[None] for a in policy_tok.tokenize(PROMPT))
+    g = np.random.default_rng(0)
+    images = g.integers(0, 256, (1, 4, 224, 224, 3), dtype=np.uint8)
+    images[:, 0] = 0
+    state = g.normal(size=(1, 4)).astype(np.float32)
+    noise = g.normal(size=(1, 25, 4)).astype(np.float32)
+    feed = {"images": images, "state": state, "instruction_ids": ids,
+            "instruction_mask": mask, "noise": noise}  # fmt: skip
+    tensors = [torch.from_numpy(feed[k]) for k in feed]
+    torch.set_num_threads(threads)
+    ort_t, torch_t = [], []
+    with torch.inference_mode():
+        for i in range(iters + 10):
+            t0 = time.perf_counter()
+            session.run(None, feed)
+            t1 = time.perf_counter()
+            model(*tensors)
+            t2 = time.perf_counter()
+            if i >= 10:
+                ort_t.append(t1 - t0)
+                torch_t.append(t2 - t1)
+    params = count_parameters(model)
+    return {
+        "name": name, "size": cfg.image_size, "stage": cfg.vision_stage, "text": cfg.text_encoder,
+        "fusion": cfg.fusion_layers, "expert": f"{cfg.action_hidden} x {cfg.action_layers}",
+        "tokens": model.num_visual_tokens, "params": params["total"],
+        "mib": path.stat().st_size / 2**20, "ort": _quantiles(ort_t), "torch": _quantiles(torch_t),
+    }  # fmt: skip
+
+
+def main() -> int:
+    """Runs the benchmark and rewrites the model section of BENCHMARKS.md."""
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--threads", type=int, default=2, help="intra-op threads of both")
+    p.add_argument("--iters", type=int, default=200, help="timed calls per variant")
+    p.add_argument("--variants", default=",".join(VARIANTS), help="comma list")
+    p.add_argument("--no-write", action="store_true", help="print only")
+    args = p.parse_args()
+    import onnxruntime as ort
+    import torch
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.variants.split(","):
+            r = measure(name, args.threads, args.iters, Path(tmp))
+            print(r, flush=True)
+            rows.append(r)
+    table = [
+        "| variant | input | token stage | text | fusion layers | expert width x layers | "
+        "visual tokens | params | ONNX MiB | onnxruntime p50 / p95 / p99 (ms) | "
+        "torch eager p50 / p95 / p99 (ms) | speed-up p50 |",
+        "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        o, t = r["ort"], r["torch"]
+        table.append(
+            f"| {r['name']} | {r['size']} | {r['stage']} | {r['text']} | {r['fusion']} | "
+            f"{r['expert']} | {r['tokens']} | "
+            f"{r['params'] / 1e6:.1f} M | {r['mib']:.1f} | "
+            f"{o['p50']:.2f} / {o['p95']:.2f} / {o['p99']:.2f} | "
+            f"{t['p50']:.2f} / {t['p95']:.2f} / {t['p99']:.2f} | {t['p50'] / o['p50']:.2f}x |"
+        )
+    torch_version = torch.__version__.split("+")[0]
+    lines = [
+        "## Reference model (`python benchmarks/model_bench.py`)",
+        "",
+        f"Measured {date.today().isoformat()} on this 2-core machine (shared), one run: batch-1 "
+        f"step inference of the reference model (docs/MODEL.md), {args.iters} calls each after "
+        f"10 warm-up calls, onnxruntime {ort.__version__} and torch {torch_version} "
+        f"eager with {args.threads} intra-op threads each, alternating call by call. One call = "
+        "four 224x224 frames through the vision encoder, the instruction through the text "
+        "encoder, the fusion, the grounding head and 10 Euler steps of the action expert. "
+        "Goals: p99 <= 15 ms, onnxruntime >= 1.2x torch eager.",
+        "",
+        *table,
+    ]
+    text = "\n".join(lines)
+    print(text)
+    if not args.no_write:
+        write_section("model", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
