@@ -215,6 +215,12 @@ def test_static_table_is_minilm_on_each_token_alone(minilm):
 # ---- the model -------------------------------------------------------------------------
 
 
+def test_frozen_static_text_still_learns_its_positions():
+    m = UavTrackVLA(TINY)
+    assert isinstance(m.text, StaticText)
+    assert not m.text.table.weight.requires_grad and m.text.position.requires_grad
+
+
 def test_shapes_and_token_counts():
     m = UavTrackVLA(TINY).eval()
     n = output_side(64, 16) ** 2

@@ -34,7 +34,7 @@ from .configuration import POLICY_FRAME, ModelConfig
 from .layers import Attention, Block, Mlp, key_bias, sincos_time
 from .normalization import Normalizer
 from .text import WIDTH as TEXT_WIDTH
-from .text import build_text_encoder
+from .text import StaticText, build_text_encoder
 from .vision import STAGES, EfficientNetLite0, load_pretrained, output_side
 
 TIME_MIN = 1e-3  # flow times are drawn in (0.001, 1), as openpi
@@ -188,6 +188,8 @@ class UavTrackVLA(nn.Module):
             self.text = build_text_encoder(cfg.text_encoder, cfg.max_tokens, cfg.pretrained_text)
             if cfg.freeze_text:
                 self.text.requires_grad_(False)
+                if isinstance(self.text, StaticText):  # its positions are new: they learn
+                    self.text.position.requires_grad_(True)
             self.text_proj = nn.Linear(TEXT_WIDTH, d)
         self.state_proj = nn.Linear(STATE_DIM, d)
         # one embedding per modality (visual, instruction, state)
