@@ -255,7 +255,7 @@ def test_temporal_compression_is_bias_free_over_the_token_axis():
 def test_positional_embedding_starts_at_zero():
     m = UavTrackVLA(TINY)
     assert m.vision.pos_embedding.shape == (1, m.num_visual_tokens, TINY.hidden)
-    assert float(m.vision.pos_embedding.abs().max()) == 0.0
+    assert float(m.vision.pos_embedding.detach().abs().max()) == 0.0
 
 
 def test_grounding_head_init():
