@@ -152,3 +152,23 @@ def test_smoke_train_export_evaluate(tmp_path, capsys):
         out=tmp_path / "results", progress=False, horizon=10,
     )  # fmt: skip
     assert len(res.episodes) == 1 and res.name == "uavtrack-vla-smoke"
+
+
+def test_trains_on_a_collected_dataset_named_in_the_config(tmp_path):
+    from uavtrack.data import collect
+
+    collect(tmp_path / "data", episodes=2, horizon=12, workers=1)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        SMOKE.read_text()
+        .replace('datasets = ["synthetic:48"]', 'datasets = ["data"]')
+        .replace("steps = 4", "steps = 1")
+        .replace("stats_samples = 48", "stats_samples = 24")
+    )
+    state = train(load_config(cfg), tmp_path / "run", progress=False)
+    assert state.step == 1
+    ckpt = load_checkpoint(tmp_path / "run")
+    assert ckpt.dataset["rows"] == 24 and len(ckpt.dataset["parts"][0]["sha256"]) == 64
+    # the statistics come from the collection: its chunks grow tick by tick
+    std = ckpt.model().normalizer.actions_std
+    assert float(std[-1].sum()) > float(std[0].sum())

@@ -11,7 +11,6 @@ and ``instruction`` (B strings). The folders of a config are opened with
 from __future__ import annotations
 
 import hashlib
-import importlib
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -161,13 +160,17 @@ def dataset_fingerprint(dataset: TrainingDataset) -> dict[str, Any]:
 
 
 def open_datasets(paths: Sequence[Path]) -> ConcatDataset:
-    """The collected LeRobot v2.1 folders of a config, served as one dataset.
+    """The collected folders of a config (LeRobot v2.1 or HDF5), served as one dataset.
 
-    ``synthetic:ROWS`` stands for a :class:`SyntheticDataset` (tests and smoke runs).
+    Each is read by :func:`uavtrack.data.open_dataset`; ``synthetic:ROWS`` stands for a
+    :class:`SyntheticDataset` (tests and smoke runs).
 
     Raises:
-        InvalidParameterError: a folder is missing, or the LeRobot reader is not installed.
+        InvalidParameterError: a folder is missing.
+        uavtrack.errors.DatasetReadError: a folder holds no dataset the readers can read.
     """
+    from ..data import open_dataset
+
     parts: list[TrainingDataset] = []
     for p in paths:
         if p.name.startswith("synthetic:"):
@@ -175,14 +178,7 @@ def open_datasets(paths: Sequence[Path]) -> ConcatDataset:
             continue
         if not p.is_dir():
             raise InvalidParameterError(f"dataset {str(p)!r} is not a folder")
-        try:
-            reader = importlib.import_module("uavtrack.data").LeRobotReader
-        except (ImportError, AttributeError) as e:
-            raise InvalidParameterError(
-                "reading collected datasets needs uavtrack.data.LeRobotReader, which this "
-                "build lacks"
-            ) from e
-        parts.append(reader(p))
+        parts.append(open_dataset(p))
     return ConcatDataset(parts)
 
 
