@@ -479,6 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("config", help="a config file, e.g. configs/vla.toml")
     tr.add_argument("--out", help="the training folder (default runs/<name>)")
     tr.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    tr.add_argument(
+        "--max-minutes", type=float, help="stop with a checkpoint after this long (resumable)"
+    )
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=cmd_train)
 

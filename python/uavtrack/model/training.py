@@ -252,6 +252,7 @@ def train(
     resume: bool = False,
     dataset: TrainingDataset | None = None,
     stop_after: int | None = None,
+    max_minutes: float | None = None,
     progress: bool = True,
 ) -> TrainState:
     """Trains the model of `config`, writing metrics, curves and checkpoints into `out`.
@@ -263,6 +264,8 @@ def train(
         dataset: Train on this instead of ``config.train.datasets``.
         stop_after: Stop (with a checkpoint) after this many steps in all, as if killed;
             for tests of resuming.
+        max_minutes: Stop (with a checkpoint) once this much time has passed; ``--resume``
+            continues. The schedule stays that of ``train.steps``.
         progress: Show a progress bar with loss, learning rate and ETA.
     """
     from tqdm import tqdm
@@ -283,12 +286,14 @@ def train(
         f"{state.model.num_visual_tokens} visual tokens, {len(data):,} samples"
     )
     last_save, t0 = time.monotonic(), time.monotonic()
+    offset = float(state.rows[-1]["seconds"]) if state.rows else 0.0  # a resumed run's clock
     bar = tqdm(total=config.train.steps, initial=state.step, disable=not progress, unit="step")
-    while state.step < end:
+    deadline = t0 + 60 * max_minutes if max_minutes is not None else math.inf
+    while state.step < end and time.monotonic() < deadline:
         m = train_step(state, data, tokens, config)
         if state.step % config.train.log_every == 0 or state.step == end:
             state.rows.append(
-                {"step": state.step, "seconds": round(time.monotonic() - t0, 2)}
+                {"step": state.step, "seconds": round(offset + time.monotonic() - t0, 2)}
                 | {k: m[k] for k in METRICS if k in m}
             )
             _write_metrics(folder / "metrics.csv", state.rows)
@@ -343,7 +348,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     """``uavtrack train CONFIG.toml [--out DIR] [--resume]``."""
     config = load_config(args.config)
     out = Path(args.out) if args.out else Path("runs") / config.name
-    state = train(config, out, resume=args.resume, progress=not args.no_progress)
+    state = train(
+        config, out, resume=args.resume, max_minutes=args.max_minutes, progress=not args.no_progress
+    )
     print(
         f"trained {config.name} to step {state.step}; checkpoints in {out / 'checkpoints'}; "
         f"export with: uavtrack export {out} --out {config.name}.onnx"
