@@ -138,3 +138,17 @@ def test_ablation_export_keeps_the_contract_inputs(tmp_path):
     assert check_session(session) == []
     assert [o.name for o in session.get_outputs()] == ["actions"]
     assert len(session.get_inputs()) == 5
+
+
+def test_torch_policy_runs_in_the_harness_like_its_export(exported, tmp_path):
+    from uavtrack.model.policy import TorchPolicy
+
+    model, path, _ = exported
+    kwargs = dict(targets=["vehicle"], distances=["close"], episodes_per_cell=1, progress=False,
+                  horizon=8)  # fmt: skip
+    eager = uavtrack.evaluate(TorchPolicy(model, "tiny-eager"), "seen", out=tmp_path, **kwargs)
+    onnx = uavtrack.evaluate(str(path), "seen", out=tmp_path, **kwargs)
+    assert eager.name == "tiny-eager"
+    assert [e["steps"] for e in eager.episodes] == [e["steps"] for e in onnx.episodes]
+    a, b = eager.episodes[0]["target_pose_mae"], onnx.episodes[0]["target_pose_mae"]
+    assert a == pytest.approx(b, abs=1e-3)
