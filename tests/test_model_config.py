@@ -61,7 +61,7 @@ def test_relative_datasets_resolve_against_the_config_file(tmp_path):
         ("[model]\nhidden = 250\nheads = 4\n", "not a multiple of model.heads"),
         ('[train]\nsteps = "many"\n', "train.steps is 'many'; expected an integer"),
         ("[train]\nbatch_size = 64\nmicro_batch = 10\n", "not a multiple of train.micro_batch"),
-        ("[train]\ndagger = true\n", "dagger = true is not implemented"),
+        ("[train]\ndagger_beta = 1.5\n", "train.dagger_beta is 1.5"),
         ("[train]\nlr = 1e-4\nmin_lr = 1e-3\n", "train.min_lr is 0.001"),
         ("model = 3\n", "model is 3; expected a table"),
         ("colour = 'red'\n", "unknown key 'colour'"),

@@ -172,3 +172,40 @@ def test_trains_on_a_collected_dataset_named_in_the_config(tmp_path):
     # the statistics come from the collection: its chunks grow tick by tick
     std = ckpt.model().normalizer.actions_std
     assert float(std[-1].sum()) > float(std[0].sum())
+
+
+def test_dagger_rollout_labels_the_learners_states_with_the_expert(tmp_path):
+    from uavtrack.model.dagger import AggregatedDataset, rollout
+    from uavtrack.model.modeling import UavTrackVLA
+    from uavtrack.model.policy import TorchPolicy
+
+    config = _config()
+    policy = TorchPolicy(UavTrackVLA(config.model), "learner")
+    a = rollout(policy, steps=3, num_envs=2, seed=5, horizon=10)
+    b = rollout(policy, steps=3, num_envs=2, seed=5, horizon=10)
+    assert a["images"].shape == (6, 4, 224, 224, 3) and a["actions"].shape == (6, 25, 4)
+    assert len(a["instruction"]) == 6 and all(a["instruction"])
+    for key in ("images", "state", "actions", "target_pose"):
+        np.testing.assert_array_equal(a[key], b[key])
+    agg = AggregatedDataset(tmp_path / "agg")
+    agg.add(a)
+    again = AggregatedDataset(tmp_path / "agg")
+    again.load(1)
+    got = again.batch([5, 0])
+    np.testing.assert_array_equal(got["actions"][0], a["actions"][5])
+    assert got["instruction"][1] == a["instruction"][0] and len(again) == 6
+
+
+def test_dagger_training_resumes_with_its_rounds(tmp_path):
+    config = _config(steps=4, batch_size=2, micro_batch=2, dagger=True, dagger_every=2,
+                     dagger_steps=2, dagger_envs=2)  # fmt: skip
+    data = SyntheticDataset(rows=8)
+    train(config, tmp_path / "whole", dataset=data, progress=False)
+    assert sorted(p.name for p in (tmp_path / "whole" / "dagger").iterdir()) == ["round-000.npz"]
+    train(config, tmp_path / "split", dataset=data, progress=False, stop_after=3)
+    train(config, tmp_path / "split", dataset=data, progress=False, resume=True)
+    whole, split = load_checkpoint(tmp_path / "whole"), load_checkpoint(tmp_path / "split")
+    assert whole.dataset["dagger"] == {"kind": "dagger", "rounds": 1, "rows": 4}
+    assert split.dataset == whole.dataset
+    for key, value in whole.tensors.items():
+        assert torch.equal(value, split.tensors[key]), key

@@ -146,8 +146,13 @@ class TrainConfig:
         checkpoint_minutes: Minutes between checkpoints (one is also written at the end).
         log_every: Steps between metric rows (CSV) and progress-bar updates.
         threads: torch intra-op threads (0: torch's default).
-        dagger: Train on line on states the learner reached, labelled by the expert
-            (not implemented yet: must be false).
+        dagger: Also train on line on states the learner itself reached, labelled with the
+            expert's chunk (:mod:`uavtrack.model.dagger`), a round every ``dagger_every``
+            steps.
+        dagger_every: Steps between DAgger rounds.
+        dagger_steps: Policy steps per world in a round.
+        dagger_envs: Worlds flown at once in a round.
+        dagger_beta: Probability that the expert flies instead of the learner (per step).
     """
 
     datasets: tuple[str, ...] = ()
@@ -170,6 +175,10 @@ class TrainConfig:
     log_every: int = 10
     threads: int = 0
     dagger: bool = False
+    dagger_every: int = 1000
+    dagger_steps: int = 100
+    dagger_envs: int = 8
+    dagger_beta: float = 0.5
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for a value out of its range."""
@@ -194,11 +203,9 @@ class TrainConfig:
                 raise ConfigError(f"train.{key} is {getattr(self, key)}; expected >= 0")
         if self.threads < 0:
             raise ConfigError(f"train.threads is {self.threads}; expected >= 0")
-        if self.dagger:
-            raise ConfigError(
-                "train.dagger = true is not implemented yet (on-line expert labels of the "
-                "learner's own states); set it to false"
-            )
+        _positive(self, "train", ("dagger_every", "dagger_steps", "dagger_envs"))
+        if not 0.0 <= self.dagger_beta <= 1.0:
+            raise ConfigError(f"train.dagger_beta is {self.dagger_beta}; expected in [0, 1]")
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,13 @@ from ..onnx_policy import pad_tokens
 from .augment import augment
 from .checkpoint import LATEST, load_checkpoint, optimizer_state, save_checkpoint
 from .configuration import Config, load_config
-from .datasets import TrainingDataset, check_batch, dataset_fingerprint, open_datasets
+from .datasets import (
+    ConcatDataset,
+    TrainingDataset,
+    check_batch,
+    dataset_fingerprint,
+    open_datasets,
+)
 from .modeling import UavTrackVLA, count_parameters, sample_time
 from .normalization import compute_stats
 from .plotting import plot_curves
@@ -219,6 +225,27 @@ def _read_metrics(path: Path, upto: int) -> list[dict[str, Any]]:
         return [r for r in csv.DictReader(f) if int(r["step"]) <= upto]
 
 
+def _dagger_round(state: TrainState, config: Config, agg: Any) -> None:
+    """Flies the EMA model (the one exported) and adds its expert-labelled states to `agg`."""
+    from dataclasses import replace
+
+    from .dagger import rollout
+    from .policy import TorchPolicy
+
+    t = config.train
+    cfg = replace(config.model, pretrained_vision=False, pretrained_text=False)
+    learner = UavTrackVLA(cfg)
+    learner.load_state_dict(state.ema.shadow, strict=True)
+    policy = TorchPolicy(learner, config.name)
+    seed = config.seed * STEP_SEED + state.step
+    agg.add(rollout(policy, t.dagger_steps, t.dagger_envs, seed, t.dagger_beta))
+
+
+def _rounds_before(step: int, every: int) -> int:
+    """DAgger rounds run before step `step` starts (one before each step k * every, k >= 1)."""
+    return max(step - 1, 0) // every
+
+
 def _start(config: Config, out: Path, resume: bool, dataset: TrainingDataset) -> TrainState:
     """A fresh training state, or the one of ``out``'s latest checkpoint."""
     torch.manual_seed(config.seed)
@@ -274,9 +301,19 @@ def train(
         torch.set_num_threads(config.train.threads)
     folder = Path(out)
     (folder / "checkpoints").mkdir(parents=True, exist_ok=True)
-    data = dataset if dataset is not None else open_datasets(config.dataset_paths())
-    fingerprint = dataset_fingerprint(data)
-    state = _start(config, folder, resume, data)
+    base = dataset if dataset is not None else open_datasets(config.dataset_paths())
+    fingerprint = dataset_fingerprint(base)
+    state = _start(config, folder, resume, base)
+    data: TrainingDataset = base
+    agg = None
+    if config.train.dagger:
+        from .dagger import AggregatedDataset
+
+        agg = AggregatedDataset(folder / "dagger")
+        agg.load(_rounds_before(state.step, config.train.dagger_every))
+        if len(agg):
+            data = ConcatDataset([base, agg])
+            fingerprint = fingerprint | {"dagger": agg.fingerprint()}
     tokens = Tokens(config.model.max_tokens)
     end = min(config.train.steps, stop_after) if stop_after is not None else config.train.steps
     (folder / "config.toml").write_text(_toml(config))
@@ -290,6 +327,10 @@ def train(
     bar = tqdm(total=config.train.steps, initial=state.step, disable=not progress, unit="step")
     deadline = t0 + 60 * max_minutes if max_minutes is not None else math.inf
     while state.step < end and time.monotonic() < deadline:
+        if agg is not None and state.step and state.step % config.train.dagger_every == 0:
+            _dagger_round(state, config, agg)
+            data = ConcatDataset([base, agg])
+            fingerprint = fingerprint | {"dagger": agg.fingerprint()}
         m = train_step(state, data, tokens, config)
         if state.step % config.train.log_every == 0 or state.step == end:
             state.rows.append(
