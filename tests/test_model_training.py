@@ -209,3 +209,36 @@ def test_dagger_training_resumes_with_its_rounds(tmp_path):
     assert split.dataset == whole.dataset
     for key, value in whole.tensors.items():
         assert torch.equal(value, split.tensors[key]), key
+
+
+class Recording(SyntheticDataset):
+    def __init__(self, rows):
+        super().__init__(rows=rows)
+        self.asked = []
+
+    def batch(self, indices):
+        self.asked.append(np.asarray(indices).copy())
+        return super().batch(indices)
+
+
+def test_validation_holds_out_the_last_rows_and_scores_the_ema(tmp_path):
+    from uavtrack.model.datasets import split
+
+    train_part, val = split(SyntheticDataset(rows=20), 0.25)
+    assert (len(train_part), len(val)) == (15, 5)
+    np.testing.assert_array_equal(
+        val.batch([0])["state"], SyntheticDataset(rows=20).batch([15])["state"]
+    )
+    with pytest.raises(IndexError):
+        val.batch([5])
+    config = _config(steps=4, batch_size=2, micro_batch=2, val_fraction=0.25, val_every=2,
+                     val_samples=3, log_every=10)  # fmt: skip
+    data = Recording(rows=20)
+    train(config, tmp_path, dataset=data, progress=False)
+    rows = list(csv.DictReader((tmp_path / "metrics.csv").open()))
+    assert [int(r["step"]) for r in rows] == [2, 4]
+    assert all(float(r["val_loss"]) > 0 and float(r["val_flow"]) > 0 for r in rows)
+    asked = np.concatenate(data.asked)
+    held_out = asked[asked >= 15]
+    assert sorted(set(held_out.tolist())) == [15, 17, 19]  # only the validator's rows
+    assert len(held_out) == 3 * 2  # three rows, two validations

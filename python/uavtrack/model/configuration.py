@@ -143,6 +143,11 @@ class TrainConfig:
             continuous plan, where the dataset has it).
         augment: Small crops, rotations and colour jitter on the frames (as openpi).
         stats_samples: Samples read to compute the normalisation statistics.
+        val_fraction: The last rows of the datasets held out for validation (collections are
+            in episode order, so this holds out their last episodes); 0 validates nothing.
+        val_every: Steps between validations (and one at the end).
+        val_samples: Held-out rows scored per validation (the same rows, noise and flow
+            times every time), with the EMA weights.
         checkpoint_minutes: Minutes between checkpoints (one is also written at the end).
         log_every: Steps between metric rows (CSV) and progress-bar updates.
         threads: torch intra-op threads (0: torch's default).
@@ -171,6 +176,9 @@ class TrainConfig:
     label: str = "actions"
     augment: bool = False
     stats_samples: int = 4096
+    val_fraction: float = 0.0
+    val_every: int = 250
+    val_samples: int = 256
     checkpoint_minutes: float = 5.0
     log_every: int = 10
     threads: int = 0
@@ -204,6 +212,9 @@ class TrainConfig:
         if self.threads < 0:
             raise ConfigError(f"train.threads is {self.threads}; expected >= 0")
         _positive(self, "train", ("dagger_every", "dagger_steps", "dagger_envs"))
+        _positive(self, "train", ("val_every", "val_samples"))
+        if not 0.0 <= self.val_fraction < 0.5:
+            raise ConfigError(f"train.val_fraction is {self.val_fraction}; expected in [0, 0.5)")
         if not 0.0 <= self.dagger_beta <= 1.0:
             raise ConfigError(f"train.dagger_beta is {self.dagger_beta}; expected in [0, 1]")
 

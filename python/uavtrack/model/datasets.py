@@ -141,6 +141,35 @@ class ConcatDataset:
         return {"sha256": digest, "rows": len(self), "parts": parts}
 
 
+class Subset:
+    """Rows ``start .. stop`` of a dataset (a training or a held-out part)."""
+
+    def __init__(self, dataset: TrainingDataset, start: int, stop: int) -> None:
+        if not 0 <= start < stop <= len(dataset):
+            raise InvalidParameterError(
+                f"rows {start}..{stop} of a dataset of {len(dataset)}; too few rows to split"
+            )
+        self.dataset, self.start, self.stop = dataset, start, stop
+
+    def __len__(self) -> int:
+        return self.stop - self.start
+
+    def batch(self, indices: Sequence[int] | np.ndarray) -> dict[str, Any]:
+        """Rows `indices` of the part."""
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= len(self)):
+            raise IndexError(f"rows {idx.min()}..{idx.max()} of a part of {len(self)}")
+        return self.dataset.batch(idx + self.start)
+
+
+def split(dataset: TrainingDataset, val_fraction: float) -> tuple[TrainingDataset, Subset | None]:
+    """The training rows and the held-out last `val_fraction` of them (None without)."""
+    if val_fraction <= 0:
+        return dataset, None
+    cut = len(dataset) - max(1, int(round(val_fraction * len(dataset))))
+    return Subset(dataset, 0, cut), Subset(dataset, cut, len(dataset))
+
+
 def dataset_fingerprint(dataset: TrainingDataset) -> dict[str, Any]:
     """A dataset's own fingerprint, or one of its ``meta/`` files (a LeRobot folder)."""
     own = getattr(dataset, "fingerprint", None)

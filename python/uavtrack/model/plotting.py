@@ -13,7 +13,10 @@ from typing import Any
 from PIL import Image, ImageDraw, ImageFont
 
 _INK, _GRID, _PAPER = (30, 30, 30), (215, 215, 215), (255, 255, 255)
-_SERIES = {"loss": (30, 30, 30), "pos": (52, 101, 164), "flow": (230, 120, 30), "lr": (60, 150, 60)}
+_SERIES = {
+    "loss": (30, 30, 30), "pos": (52, 101, 164), "flow": (230, 120, 30), "lr": (60, 150, 60),
+    "val_loss": (200, 40, 160),
+}  # fmt: skip
 
 
 def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
@@ -60,11 +63,14 @@ def _panel(
         if len(pts) > 1:
             draw.line(pts, fill=_SERIES.get(name, _INK), width=2)
         draw.text((legend_x, y0 - 22), name, fill=_SERIES.get(name, _INK), font=_font(14))
-        legend_x += 60
+        legend_x += 75
 
 
 def plot_curves(rows: Sequence[dict[str, Any]], path: str | Path, title: str = "") -> Path:
-    """Writes a PNG of the training curves of metric rows (``metrics.csv``)."""
+    """Writes a PNG of the training curves of metric rows (``metrics.csv``).
+
+    The held-out loss, logged only every ``val_every`` steps, is drawn through its points.
+    """
     img = Image.new("RGB", (900, 620), _PAPER)
     draw = ImageDraw.Draw(img)
     steps = [float(r["step"]) for r in rows]
@@ -78,7 +84,8 @@ def plot_curves(rows: Sequence[dict[str, Any]], path: str | Path, title: str = "
                 out.append(float("nan"))
         return out
 
-    losses = {k: col(k) for k in ("loss", "pos", "flow") if any(math.isfinite(v) for v in col(k))}
+    keys = ("loss", "pos", "flow", "val_loss")
+    losses = {k: col(k) for k in keys if any(math.isfinite(v) for v in col(k))}
     draw.text((20, 10), title or "training", fill=_INK, font=_font(18))
     _panel(draw, (80, 70, 870, 330), steps, losses, True, "loss (log)")
     _panel(draw, (80, 400, 870, 580), steps, {"lr": col("lr")}, False, "learning rate")

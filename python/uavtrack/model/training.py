@@ -34,13 +34,17 @@ from .datasets import (
     check_batch,
     dataset_fingerprint,
     open_datasets,
+    split,
 )
 from .modeling import UavTrackVLA, count_parameters, sample_time
 from .normalization import compute_stats
 from .plotting import plot_curves
 from .text import PAD_ID, tokenizer_json
 
-METRICS = ("step", "loss", "pos", "flow", "lr", "grad_norm", "ema_decay", "seconds")
+METRICS = (
+    "step", "loss", "pos", "flow", "lr", "grad_norm", "ema_decay", "seconds",
+    "val_loss", "val_pos", "val_flow",
+)  # fmt: skip
 STEP_SEED = 1_000_003  # step k's generator is seeded with seed * STEP_SEED + k
 
 
@@ -211,6 +215,43 @@ def train_step(
     return sums | {"lr": lr, "grad_norm": float(norm), "ema_decay": decay}
 
 
+class Validator:
+    """Scores the EMA weights on fixed held-out rows, noise and flow times."""
+
+    def __init__(self, val: TrainingDataset, config: Config, tokens: Tokens) -> None:
+        from dataclasses import replace
+
+        t = config.train
+        n = min(t.val_samples, len(val))
+        self.indices = np.linspace(0, len(val) - 1, n).round().astype(np.int64)
+        self.val, self.config, self.tokens = val, config, tokens
+        cfg = replace(config.model, pretrained_vision=False, pretrained_text=False)
+        self.model = UavTrackVLA(cfg)
+        g = torch.Generator().manual_seed(config.seed * STEP_SEED - 1)
+        self.noise = torch.randn(n, 25, 4, generator=g)
+        self.t = sample_time(n, g)
+
+    @torch.no_grad()
+    def __call__(self, ema: Ema) -> dict[str, float]:
+        """``val_loss``, ``val_pos``, ``val_flow`` (means over the rows)."""
+        t = self.config.train
+        self.model.load_state_dict(ema.shadow, strict=True)
+        self.model.eval()
+        sums = {"val_loss": 0.0, "val_pos": 0.0, "val_flow": 0.0}
+        n = len(self.indices)
+        for start in range(0, n, t.micro_batch):
+            part = slice(start, min(n, start + t.micro_batch))
+            batch = _to_tensors(self.val.batch(self.indices[part]), self.tokens, t.label, None)
+            out = self.model.losses(
+                batch, self.noise[part], self.t[part], t.pos_weight, t.flow_weight
+            )
+            w = (part.stop - part.start) / n
+            for key in sums:
+                if key[4:] in out:
+                    sums[key] += w * float(out[key[4:]])
+        return sums
+
+
 def _write_metrics(path: Path, rows: list[dict[str, Any]]) -> None:
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=METRICS)
@@ -301,8 +342,9 @@ def train(
         torch.set_num_threads(config.train.threads)
     folder = Path(out)
     (folder / "checkpoints").mkdir(parents=True, exist_ok=True)
-    base = dataset if dataset is not None else open_datasets(config.dataset_paths())
-    fingerprint = dataset_fingerprint(base)
+    whole = dataset if dataset is not None else open_datasets(config.dataset_paths())
+    fingerprint = dataset_fingerprint(whole)
+    base, val = split(whole, config.train.val_fraction)
     state = _start(config, folder, resume, base)
     data: TrainingDataset = base
     agg = None
@@ -315,6 +357,7 @@ def train(
             data = ConcatDataset([base, agg])
             fingerprint = fingerprint | {"dagger": agg.fingerprint()}
     tokens = Tokens(config.model.max_tokens)
+    validate = Validator(val, config, tokens) if val is not None else None
     end = min(config.train.steps, stop_after) if stop_after is not None else config.train.steps
     (folder / "config.toml").write_text(_toml(config))
     params = count_parameters(state.model)
@@ -332,7 +375,9 @@ def train(
             data = ConcatDataset([base, agg])
             fingerprint = fingerprint | {"dagger": agg.fingerprint()}
         m = train_step(state, data, tokens, config)
-        if state.step % config.train.log_every == 0 or state.step == end:
+        if validate is not None and (state.step % config.train.val_every == 0 or state.step == end):
+            m |= validate(state.ema)
+        if state.step % config.train.log_every == 0 or state.step == end or "val_loss" in m:
             state.rows.append(
                 {"step": state.step, "seconds": round(offset + time.monotonic() - t0, 2)}
                 | {k: m[k] for k in METRICS if k in m}
