@@ -242,3 +242,10 @@ def test_validation_holds_out_the_last_rows_and_scores_the_ema(tmp_path):
     held_out = asked[asked >= 15]
     assert sorted(set(held_out.tolist())) == [15, 17, 19]  # only the validator's rows
     assert len(held_out) == 3 * 2  # three rows, two validations
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a CUDA device is present")
+def test_cuda_without_a_device_is_refused(tmp_path):
+    config = _config(steps=1, batch_size=2, micro_batch=2, device="cuda")
+    with pytest.raises(InvalidParameterError, match="no CUDA device"):
+        train(config, tmp_path, dataset=SyntheticDataset(rows=4), progress=False)

@@ -151,6 +151,8 @@ class TrainConfig:
         checkpoint_minutes: Minutes between checkpoints (one is also written at the end).
         log_every: Steps between metric rows (CSV) and progress-bar updates.
         threads: torch intra-op threads (0: torch's default).
+        device: ``cpu`` or ``cuda`` (the data, augmentation and DAgger roll-outs stay on the
+            CPU; a checkpoint is the same either way).
         dagger: Also train on line on states the learner itself reached, labelled with the
             expert's chunk (:mod:`uavtrack.model.dagger`), a round every ``dagger_every``
             steps.
@@ -182,6 +184,7 @@ class TrainConfig:
     checkpoint_minutes: float = 5.0
     log_every: int = 10
     threads: int = 0
+    device: str = "cpu"
     dagger: bool = False
     dagger_every: int = 1000
     dagger_steps: int = 100
@@ -191,6 +194,7 @@ class TrainConfig:
     def validate(self) -> None:
         """Raises :class:`ConfigError` for a value out of its range."""
         _choice("train.label", self.label, LABELS)
+        _choice("train.device", self.device, ("cpu", "cuda"))
         _positive(self, "train", ("steps", "batch_size", "micro_batch", "stats_samples"))
         _positive(self, "train", ("lr", "checkpoint_minutes", "log_every"))
         if self.batch_size % self.micro_batch:

@@ -201,9 +201,10 @@ def train_step(
         )
         batch = _to_tensors(dataset.batch(idx), tokens, t.label, g if t.augment else None)
         noise = torch.randn(t.micro_batch, *batch["actions"].shape[1:], generator=g)
-        out = state.model.losses(
-            batch, noise, sample_time(t.micro_batch, g), t.pos_weight, t.flow_weight
-        )
+        flow_t = sample_time(t.micro_batch, g)
+        dev = t.device
+        batch = {k: v.to(dev) for k, v in batch.items()}
+        out = state.model.losses(batch, noise.to(dev), flow_t.to(dev), t.pos_weight, t.flow_weight)
         (out["loss"] / accum).backward()  # type: ignore[no-untyped-call]
         for key in sums:
             if key in out:
@@ -226,10 +227,10 @@ class Validator:
         self.indices = np.linspace(0, len(val) - 1, n).round().astype(np.int64)
         self.val, self.config, self.tokens = val, config, tokens
         cfg = replace(config.model, pretrained_vision=False, pretrained_text=False)
-        self.model = UavTrackVLA(cfg)
+        self.model = UavTrackVLA(cfg).to(t.device)
         g = torch.Generator().manual_seed(config.seed * STEP_SEED - 1)
-        self.noise = torch.randn(n, 25, 4, generator=g)
-        self.t = sample_time(n, g)
+        self.noise = torch.randn(n, 25, 4, generator=g).to(t.device)
+        self.t = sample_time(n, g).to(t.device)
 
     @torch.no_grad()
     def __call__(self, ema: Ema) -> dict[str, float]:
@@ -241,7 +242,8 @@ class Validator:
         n = len(self.indices)
         for start in range(0, n, t.micro_batch):
             part = slice(start, min(n, start + t.micro_batch))
-            batch = _to_tensors(self.val.batch(self.indices[part]), self.tokens, t.label, None)
+            raw = _to_tensors(self.val.batch(self.indices[part]), self.tokens, t.label, None)
+            batch = {k: v.to(t.device) for k, v in raw.items()}
             out = self.model.losses(
                 batch, self.noise[part], self.t[part], t.pos_weight, t.flow_weight
             )
@@ -276,7 +278,7 @@ def _dagger_round(state: TrainState, config: Config, agg: Any) -> None:
     t = config.train
     cfg = replace(config.model, pretrained_vision=False, pretrained_text=False)
     learner = UavTrackVLA(cfg)
-    learner.load_state_dict(state.ema.shadow, strict=True)
+    learner.load_state_dict({k: v.cpu() for k, v in state.ema.shadow.items()}, strict=True)
     policy = TorchPolicy(learner, config.name)
     seed = config.seed * STEP_SEED + state.step
     agg.add(rollout(policy, t.dagger_steps, t.dagger_envs, seed, t.dagger_beta))
@@ -289,6 +291,8 @@ def _rounds_before(step: int, every: int) -> int:
 
 def _start(config: Config, out: Path, resume: bool, dataset: TrainingDataset) -> TrainState:
     """A fresh training state, or the one of ``out``'s latest checkpoint."""
+    if config.train.device == "cuda" and not torch.cuda.is_available():
+        raise InvalidParameterError("train.device is 'cuda', but torch sees no CUDA device")
     torch.manual_seed(config.seed)
     model = UavTrackVLA(config.model)
     latest = out / "checkpoints" / LATEST
@@ -300,15 +304,17 @@ def _start(config: Config, out: Path, resume: bool, dataset: TrainingDataset) ->
                 "start a new folder"
             )
         model.load_state_dict(ckpt.state("model"), strict=True)
+        model.to(config.train.device)
         opt, params = build_optimizer(model, config)
         opt.load_state_dict(optimizer_state(ckpt, opt))
         ema = Ema(model, config.train.ema_decay)
-        ema.shadow = {k: v.clone() for k, v in ckpt.state("ema").items()}
+        ema.shadow = {k: v.to(config.train.device) for k, v in ckpt.state("ema").items()}
         rows = _read_metrics(out / "metrics.csv", ckpt.step)
         return TrainState(model, ema, opt, params, ckpt.step, rows)
     if resume:
         print(f"no checkpoint in {out / 'checkpoints'}; starting from step 0")
     model.normalizer.set_stats(normalization_stats(dataset, config))
+    model.to(config.train.device)
     opt, params = build_optimizer(model, config)
     return TrainState(model, Ema(model, config.train.ema_decay), opt, params)
 
