@@ -260,7 +260,7 @@ def test_positional_embedding_starts_at_zero():
 
 def test_grounding_head_init():
     torch.manual_seed(0)
-    head = GroundingHead(512, 4)
+    head = GroundingHead(512, 4).requires_grad_(False)
     assert abs(float(head.query.std()) - 0.02) < 0.003
     assert abs(float(head.query.mean())) < 0.005
     linears = [m for m in head.modules() if isinstance(m, torch.nn.Linear)]
