@@ -249,3 +249,29 @@ def test_cuda_without_a_device_is_refused(tmp_path):
     config = _config(steps=1, batch_size=2, micro_batch=2, device="cuda")
     with pytest.raises(InvalidParameterError, match="no CUDA device"):
         train(config, tmp_path, dataset=SyntheticDataset(rows=4), progress=False)
+
+
+@pytest.mark.slow
+def test_a_small_model_fits_a_small_dataset(tmp_path):
+    """Learning works end to end: sampled chunks and poses of memorised rows come close."""
+    from uavtrack.model.training import Tokens
+
+    c = load_config(SMOKE)
+    model = replace(c.model, hidden=64, action_hidden=64, fusion_layers=2, action_layers=2)
+    config = replace(c, model=model, train=replace(c.train, steps=150, batch_size=16,
+                     micro_batch=16, lr=1e-3, warmup_fraction=0.05, augment=False,
+                     stats_samples=32, log_every=20))  # fmt: skip
+    data = SyntheticDataset(rows=32)
+    train(config, tmp_path, dataset=data, progress=False)
+    m = load_checkpoint(tmp_path).model()
+    b = data.batch(range(16))
+    ids, mask = Tokens(config.model.max_tokens)(b["instruction"])
+    noise = torch.randn(16, 25, 4, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        actions, pose = m(
+            torch.from_numpy(b["images"]), torch.from_numpy(b["state"]), ids, mask, noise
+        )
+    spread = np.abs(b["actions"] - b["actions"].mean(0)).mean()
+    assert np.abs(actions.numpy() - b["actions"]).mean() < 0.4 * spread
+    pose_spread = np.abs(b["target_pose"] - b["target_pose"].mean(0)).mean()
+    assert np.abs(pose.numpy() - b["target_pose"]).mean() < 0.2 * pose_spread
