@@ -98,6 +98,8 @@ def test_a_resumed_training_ends_with_the_same_weights(tmp_path):
     train(config, tmp_path / "split", dataset=data, progress=False, stop_after=2)
     assert load_checkpoint(tmp_path / "split").step == 2
     train(config, tmp_path / "split", dataset=data, progress=False, resume=True)
+    kept = sorted(p.name for p in (tmp_path / "split" / "checkpoints").iterdir())
+    assert kept == ["latest.safetensors", "step-0000002.safetensors", "step-0000004.safetensors"]
     whole, split = load_checkpoint(tmp_path / "whole"), load_checkpoint(tmp_path / "split")
     assert whole.step == split.step == 4
     assert whole.tensors.keys() == split.tensors.keys()

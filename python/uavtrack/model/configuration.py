@@ -149,6 +149,7 @@ class TrainConfig:
         val_samples: Held-out rows scored per validation (the same rows, noise and flow
             times every time), with the EMA weights.
         checkpoint_minutes: Minutes between checkpoints (one is also written at the end).
+        keep_checkpoints: The newest checkpoints kept (older ``step-*`` files are removed).
         log_every: Steps between metric rows (CSV) and progress-bar updates.
         threads: torch intra-op threads (0: torch's default).
         device: ``cpu`` or ``cuda`` (the data, augmentation and DAgger roll-outs stay on the
@@ -182,6 +183,7 @@ class TrainConfig:
     val_every: int = 250
     val_samples: int = 256
     checkpoint_minutes: float = 5.0
+    keep_checkpoints: int = 3
     log_every: int = 10
     threads: int = 0
     device: str = "cpu"
@@ -196,7 +198,7 @@ class TrainConfig:
         _choice("train.label", self.label, LABELS)
         _choice("train.device", self.device, ("cpu", "cuda"))
         _positive(self, "train", ("steps", "batch_size", "micro_batch", "stats_samples"))
-        _positive(self, "train", ("lr", "checkpoint_minutes", "log_every"))
+        _positive(self, "train", ("lr", "checkpoint_minutes", "log_every", "keep_checkpoints"))
         if self.batch_size % self.micro_batch:
             raise ConfigError(
                 f"train.batch_size ({self.batch_size}) is not a multiple of train.micro_batch "

@@ -414,6 +414,8 @@ def _save(state: TrainState, folder: Path, config: Config, fingerprint: dict[str
     )
     (ckpts / LATEST).unlink(missing_ok=True)
     (ckpts / LATEST).hardlink_to(path)
+    for old in sorted(ckpts.glob("step-*.safetensors"))[: -config.train.keep_checkpoints]:
+        old.unlink()
 
 
 def _toml(config: Config) -> str:
