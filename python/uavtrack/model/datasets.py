@@ -206,7 +206,10 @@ def open_datasets(paths: Sequence[Path]) -> ConcatDataset:
             parts.append(SyntheticDataset(rows=int(p.name.split(":", 1)[1])))
             continue
         if not p.is_dir():
-            raise InvalidParameterError(f"dataset {str(p)!r} is not a folder")
+            raise InvalidParameterError(
+                f"dataset {str(p)!r} is not a folder; collect one with "
+                f"uavtrack collect --out {p} --frames 50000, or fix train.datasets"
+            )
         parts.append(open_dataset(p))
     return ConcatDataset(parts)
 
