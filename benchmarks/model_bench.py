@@ -18,6 +18,7 @@ import time
 from dataclasses import replace
 from datetime import date
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from sections import write_section  # noqa: E402
 
 # name -> ModelConfig fields that differ from the defaults (configs/vla.toml)
 LIGHT = {"fusion_layers": 3, "action_hidden": 128, "action_layers": 2}
-VARIANTS: dict[str, dict[str, object]] = {
+VARIANTS: dict[str, dict[str, Any]] = {
     "wide": {"fusion_layers": 4, "action_hidden": 256, "action_layers": 3},
     "light": LIGHT,
     "light-static": LIGHT | {"text_encoder": "static"},
@@ -42,6 +43,33 @@ def _quantiles(times: list[float]) -> dict[str, float]:
     return {q: float(np.percentile(ms, p)) for q, p in (("p50", 50), ("p95", 95), ("p99", 99))}
 
 
+def _breakdown(m: Any, tensors: list, iters: int) -> dict[str, float]:
+    """The p50 (ms) in torch eager of the parts: vision, text, the encoder, 10 Euler steps."""
+    import torch
+
+    images, state, ids, mask, noise = tensors
+    with torch.inference_mode():
+        hidden, bias = m.encode(images, state, ids, mask)
+        calls = {
+            "vision": lambda: m.vision(images),
+            "text": (lambda: m.text(ids, mask)) if m.text is not None else None,
+            "encode": lambda: m.encode(images, state, ids, mask),
+            "sample": lambda: m.sample(hidden, bias, noise),
+        }
+        out = {}
+        for part, call in calls.items():
+            if call is None:
+                continue
+            times = []
+            for i in range(iters + 3):
+                t0 = time.perf_counter()
+                call()
+                if i >= 3:
+                    times.append(time.perf_counter() - t0)
+            out[part] = _quantiles(times)["p50"]
+    return out
+
+
 def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
     """Exports one variant and times it in onnxruntime and torch, call by call."""
     import onnxruntime as ort
@@ -51,7 +79,7 @@ def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
     from uavtrack.model.export import export_model
     from uavtrack.model.modeling import UavTrackVLA, count_parameters
 
-    cfg = replace(ModelConfig(), **VARIANTS[name])  # type: ignore[arg-type]
+    cfg = replace(ModelConfig(), **VARIANTS[name])
     torch.manual_seed(0)
     model = UavTrackVLA(cfg).eval()
     path = tmp / f"{name}.onnx"
@@ -81,8 +109,10 @@ def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
             if i >= 10:
                 ort_t.append(t1 - t0)
                 torch_t.append(t2 - t1)
+    parts = _breakdown(model, tensors, iters // 2)
     params = count_parameters(model)
     return {
+        "parts": parts,
         "name": name, "size": cfg.image_size, "stage": cfg.vision_stage, "text": cfg.text_encoder,
         "fusion": cfg.fusion_layers, "expert": f"{cfg.action_hidden} x {cfg.action_layers}",
         "tokens": model.num_visual_tokens, "params": params["total"],
@@ -122,6 +152,16 @@ def main() -> int:
             f"{o['p50']:.2f} / {o['p95']:.2f} / {o['p99']:.2f} | "
             f"{t['p50']:.2f} / {t['p95']:.2f} / {t['p99']:.2f} | {t['p50'] / o['p50']:.2f}x |"
         )
+    parts = [
+        "| variant | vision (4 frames) | text | encoder (vision, text, fusion) | 10 Euler steps |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        q = r["parts"]
+        text = f"{q['text']:.2f}" if "text" in q else "-"
+        parts.append(
+            f"| {r['name']} | {q['vision']:.2f} | {text} | {q['encode']:.2f} | {q['sample']:.2f} |"
+        )
     torch_version = torch.__version__.split("+")[0]
     lines = [
         "## Reference model (`python benchmarks/model_bench.py`)",
@@ -135,6 +175,10 @@ def main() -> int:
         "Goals: p99 <= 15 ms, onnxruntime >= 1.2x torch eager.",
         "",
         *table,
+        "",
+        "Where the time goes, torch eager p50 (ms) of the parts, same threads:",
+        "",
+        *parts,
     ]
     text = "\n".join(lines)
     print(text)
