@@ -3,8 +3,9 @@
 For a few input sizes, token stages and text encoders, builds the reference model (the
 pretrained weights; latency does not depend on training), exports it under contract v1 and
 times one policy call at batch 1 (4 frames, state, a real instruction, noise; 10 Euler
-steps) in onnxruntime and in torch eager, alternating the two call by call so that both see
-the same machine load. Writes the table into BENCHMARKS.md (needs ``uavtrack[train]``).
+steps) in onnxruntime and in torch eager, in alternating blocks so that both see the same
+machine load (not call by call: onnxruntime's spinning worker threads and torch's would fight
+over the two cores). Writes the table into BENCHMARKS.md (needs ``uavtrack[train]``).
 
     python benchmarks/model_bench.py [--threads 2] [--iters 200] [--variants default,static]
 """
@@ -71,7 +72,7 @@ def _breakdown(m: Any, tensors: list, iters: int) -> dict[str, float]:
 
 
 def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
-    """Exports one variant and times it in onnxruntime and torch, call by call."""
+    """Exports one variant and times it in onnxruntime and torch, in alternating blocks."""
     import onnxruntime as ort
     import torch
 
@@ -99,16 +100,19 @@ def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
     tensors = [torch.from_numpy(feed[k]) for k in feed]
     torch.set_num_threads(threads)
     ort_t, torch_t = [], []
+    # block by block (onnxruntime's spinning threads and torch's would fight call by call)
     with torch.inference_mode():
-        for i in range(iters + 10):
-            t0 = time.perf_counter()
-            session.run(None, feed)
-            t1 = time.perf_counter()
-            model(*tensors)
-            t2 = time.perf_counter()
-            if i >= 10:
-                ort_t.append(t1 - t0)
-                torch_t.append(t2 - t1)
+        for _block in range(2):
+            for i in range(iters // 2 + 5):
+                t0 = time.perf_counter()
+                session.run(None, feed)
+                if i >= 5:
+                    ort_t.append(time.perf_counter() - t0)
+            for i in range(iters // 2 + 5):
+                t0 = time.perf_counter()
+                model(*tensors)
+                if i >= 5:
+                    torch_t.append(time.perf_counter() - t0)
     parts = _breakdown(model, tensors, iters // 2)
     params = count_parameters(model)
     return {
@@ -169,7 +173,7 @@ def main() -> int:
         f"Measured {date.today().isoformat()} on this 2-core machine (shared), one run: batch-1 "
         f"step inference of the reference model (docs/MODEL.md), {args.iters} calls each after "
         f"10 warm-up calls, onnxruntime {ort.__version__} and torch {torch_version} "
-        f"eager with {args.threads} intra-op threads each, alternating call by call. One call = "
+        f"eager with {args.threads} intra-op threads each, in alternating blocks. One call = "
         "four 224x224 frames through the vision encoder, the instruction through the text "
         "encoder, the fusion, the grounding head and 10 Euler steps of the action expert. "
         "Goals: p99 <= 15 ms, onnxruntime >= 1.2x torch eager.",

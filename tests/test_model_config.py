@@ -23,11 +23,12 @@ def test_every_shipped_config_loads(path):
 
 def test_ablation_configs_switch_one_thing_each():
     base = load_config(ROOT / "configs" / "vla.toml").model
+    assert base == type(base)()  # the shipped config is the defaults
     switches = {
         "ablation-no-aux-head.toml": ("aux_head", False),
         "ablation-no-temporal-compression.toml": ("temporal_compression", False),
         "ablation-no-language.toml": ("language", False),
-        "vla-static-text.toml": ("text_encoder", "static"),
+        "vla-minilm-text.toml": ("text_encoder", "minilm"),
     }
     for name, (key, value) in switches.items():
         model = load_config(ROOT / "configs" / name).model

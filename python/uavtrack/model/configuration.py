@@ -83,19 +83,19 @@ class ModelConfig:
     pretrained_text: bool = True
     freeze_vision: bool = False
     language: bool = True
-    text_encoder: str = "minilm"
+    text_encoder: str = "static"
     freeze_text: bool = True
     max_tokens: int = 32
     temporal_compression: bool = True
     compression_ratio: int = 4
     aux_head: bool = True
     hidden: int = 256
-    fusion_layers: int = 4
+    fusion_layers: int = 3
     heads: int = 4
     mlp_ratio: int = 4
     dropout: float = 0.0
-    action_hidden: int = 256
-    action_layers: int = 3
+    action_hidden: int = 128
+    action_layers: int = 2
     euler_steps: int = 10
 
     def validate(self) -> None:
