@@ -381,9 +381,10 @@ def train(
             data = ConcatDataset([base, agg])
             fingerprint = fingerprint | {"dagger": agg.fingerprint()}
         m = train_step(state, data, tokens, config)
-        if validate is not None and (state.step % config.train.val_every == 0 or state.step == end):
+        last = state.step == end or time.monotonic() >= deadline
+        if validate is not None and (state.step % config.train.val_every == 0 or last):
             m |= validate(state.ema)
-        if state.step % config.train.log_every == 0 or state.step == end or "val_loss" in m:
+        if state.step % config.train.log_every == 0 or last or "val_loss" in m:
             state.rows.append(
                 {"step": state.step, "seconds": round(offset + time.monotonic() - t0, 2)}
                 | {k: m[k] for k in METRICS if k in m}
