@@ -106,15 +106,26 @@ class Expert:
     inputs = PolicyInputs(images=False, privileged=True)
 
     def __init__(
-        self, fail_key: str | None = None, sleep: float = 0.0, kill_key: str | None = None
+        self,
+        fail_key: str | None = None,
+        sleep: float = 0.0,
+        kill_key: str | None = None,
+        hold: tuple[str, Path] | None = None,
     ) -> None:
         self.fail_key = fail_key
         self.sleep = sleep
         self.kill_key = kill_key
+        self.hold = hold
 
     def run(self, batch: PolicyBatch) -> tuple[np.ndarray, None]:
         if self.kill_key in batch.keys:
             os.kill(os.getpid(), signal.SIGKILL)  # this worker dies on this episode, always
+        if self.hold is not None:
+            key, marker = self.hold
+            if key in batch.keys and int(batch.steps.max()) == 10 and not marker.exists():
+                # Mid-episode, once: say which process runs it, then wait to be killed.
+                marker.write_text(str(os.getpid()))
+                time.sleep(120)
         if self.fail_key in batch.keys and int(batch.steps.max()) >= 5:
             raise PolicyRuntimeError("policy 'py-expert' broke on purpose")
         if self.sleep:
@@ -126,8 +137,11 @@ class Expert:
 def test_a_worker_killed_mid_run_loses_and_duplicates_no_episode(
     tmp_path: Path, local_runs: dict[str, Path]
 ) -> None:
-    # 1 ms per call: 12 episodes of 60 steps take about a second on two workers.
-    policy = Expert(sleep=0.002)
+    # The worker running episode 4 stops at its step 10 and names its process; the test then
+    # kill -9s that process, mid-episode and mid-run, whatever the machine's load.
+    keys = list(_by_key(local_runs["expert"]))
+    marker = tmp_path / "holding.pid"
+    policy = Expert(hold=(keys[4], marker))
     box: dict[str, Any] = {}
 
     def run() -> None:
@@ -140,25 +154,21 @@ def test_a_worker_killed_mid_run_loses_and_duplicates_no_episode(
 
     thread = threading.Thread(target=run)
     thread.start()
-    episodes = tmp_path / "r/episodes.jsonl"
-    deadline = time.monotonic() + 60
-    while not (episodes.exists() and episodes.read_text().count("\n") >= 1):
+    deadline = time.monotonic() + 120
+    while not (marker.exists() and marker.read_text()):
         assert time.monotonic() < deadline and thread.is_alive(), box
         time.sleep(0.01)
-    (session,) = active_sessions()
-    actor = session.slots[0].actor
-    pid = ray.get(actor.pid.remote())  # answers while a chunk runs (two threads per actor)
-    os.kill(pid, signal.SIGKILL)
-    killed_at = episodes.read_text().count("\n")
-    thread.join(120)
+    os.kill(int(marker.read_text()), signal.SIGKILL)
+    thread.join(180)
     assert not thread.is_alive()
     if "error" in box:
         raise box["error"]
-    assert killed_at < 12, "the run ended before the kill; make the episodes slower"
     stats = box["res"].summary["throughput"]["ray"]
     assert stats["worker_deaths"] >= 1 and stats["retried_chunks"] >= 1
     # Every episode exactly once, and each the same as in the local run of the expert.
     assert _by_key(tmp_path / "r") == _by_key(local_runs["expert"])
+    lines = (tmp_path / "r/episodes.jsonl").read_text().splitlines()
+    assert len(lines) == len(keys)
     assert not active_sessions()
 
 
