@@ -116,6 +116,9 @@ def parity(
     return ParityResult(diffs[0], diffs[1] if len(diffs) > 1 else None, tolerance)
 
 
+MAX_IR_VERSION = 9  # what onnxruntime 1.17 (pyproject's lowest) loads
+
+
 def export_model(
     model: UavTrackVLA,
     out: str | Path,
@@ -169,6 +172,9 @@ def export_model(
             verbose=False,
         )
         proto = onnx.load(str(raw))
+        # torch writes IR 10; onnxruntime 1.17, the oldest we support, reads up to IR 9, which
+        # covers opset 18 and a graph without local functions (the dynamo export inlines them)
+        proto.ir_version = min(proto.ir_version, MAX_IR_VERSION)
         extra = {META_CONFIG: json.dumps(config.to_dict()), META_DATASET: json.dumps(dataset or {})}
         for key, value in extra.items():
             entry = proto.metadata_props.add()

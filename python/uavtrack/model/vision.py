@@ -14,12 +14,15 @@ input is normalised as the TF-Lite models were trained: ``(x - 127) / 128``.
 from __future__ import annotations
 
 import math
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+from .legacy_weights import load_legacy_state_dict
 
 BN_EPS = 1e-3  # TensorFlow's batch-norm epsilon, which the weights were trained with
 INPUT_MEAN, INPUT_STD = 127.0, 128.0
@@ -195,7 +198,11 @@ def load_pretrained(model: EfficientNetLite0, path: str | Path | None = None) ->
     Raises:
         RuntimeError: missing or unexpected keys, or a shape mismatch.
     """
-    state = torch.load(path or weights_path(), map_location="cpu", weights_only=True)
+    path = path or weights_path()
+    if zipfile.is_zipfile(path):
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    else:  # the weights package's file: torch >= 2.16 refuses it with weights_only
+        state = load_legacy_state_dict(path)
     model.load_state_dict(state, strict=True)
 
 
