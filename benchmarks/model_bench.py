@@ -35,6 +35,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "light-static": LIGHT | {"text_encoder": "static"},
     "light-head": LIGHT | {"vision_stage": "head"},
     "light-224-stride32": LIGHT | {"image_size": 224, "vision_stage": "stride32"},
+    # configs/vla-224.toml: the reference model at the 224-pixel input
+    "light-static-224": LIGHT
+    | {"text_encoder": "static", "image_size": 224, "vision_stage": "stride32"},
 }
 PROMPT = "Track the adult female pedestrian at a long distance."
 
@@ -50,11 +53,11 @@ def _breakdown(m: Any, tensors: list, iters: int) -> dict[str, float]:
 
     images, state, ids, mask, noise = tensors
     with torch.inference_mode():
-        hidden, bias = m.encode(images, state, ids, mask)
+        hidden, bias = m.encode(m.vision(images), state, ids, mask)
         calls = {
             "vision": lambda: m.vision(images),
             "text": (lambda: m.text(ids, mask)) if m.text is not None else None,
-            "encode": lambda: m.encode(images, state, ids, mask),
+            "encode": lambda: m.encode(m.vision(images), state, ids, mask),
             "sample": lambda: m.sample(hidden, bias, noise),
         }
         out = {}
@@ -124,16 +127,88 @@ def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
     }  # fmt: skip
 
 
+def train_steps(threads: int, iters: int) -> dict[str, list[float]]:
+    """Seconds per optimiser step (batch 64, forward, backward, AdamW) of the reference model.
+
+    From the frames (the frozen backbone in every step) against the cached features of
+    ``train.cache_features``, alternating step by step; reading the frames is not included.
+    """
+    import torch
+
+    from uavtrack.model import load_config
+    from uavtrack.model.datasets import SyntheticDataset
+    from uavtrack.model.modeling import UavTrackVLA, sample_time
+    from uavtrack.model.training import Tokens, build_optimizer
+
+    config = load_config(Path(__file__).resolve().parent.parent / "configs" / "vla.toml")
+    torch.set_num_threads(threads)
+    torch.manual_seed(0)
+    model = UavTrackVLA(config.model).train()
+    opt, _ = build_optimizer(model, config)
+    b = config.train.batch_size
+    raw = SyntheticDataset(rows=b).batch(np.arange(b))
+    ids, mask = Tokens(config.model.max_tokens)(raw["instruction"])
+    common = {"state": torch.from_numpy(raw["state"]), "ids": ids, "mask": mask,
+              "actions": torch.from_numpy(raw["actions"]),
+              "target_pose": torch.from_numpy(raw["target_pose"])}  # fmt: skip
+    images = torch.from_numpy(raw["images"])
+    with torch.no_grad():
+        features = model.vision.frame_features(images).to(torch.float16)
+    batches = {"frames": common | {"images": images}, "cached": common | {"features": features}}
+    times: dict[str, list[float]] = {k: [] for k in batches}
+    for i in range(iters + 2):
+        for key, batch in batches.items():
+            t0 = time.perf_counter()
+            opt.zero_grad(set_to_none=True)
+            model.losses(batch, torch.randn(b, 25, 4), sample_time(b))["loss"].backward()
+            opt.step()
+            if i >= 2:
+                times[key].append(time.perf_counter() - t0)
+    return times
+
+
+def train_section(threads: int, iters: int) -> str:
+    """The training-step table for BENCHMARKS.md."""
+    t = train_steps(threads, iters)
+    frames, cached = (1e3 * np.median(t[k]) for k in ("frames", "cached"))
+    return "\n".join([
+        "## Reference model: a training step (`python benchmarks/model_bench.py --part train`)",
+        "",
+        f"Measured {date.today().isoformat()} on this 2-core machine, one run: one optimiser "
+        f"step of batch 64 (forward, backward, AdamW) of configs/vla.toml's model, {iters} "
+        f"steps each after 2 warm-up steps, alternating, torch with {threads} threads. The "
+        "backbone is frozen in both; from the frames it runs in every step, from the cached "
+        "features (`train.cache_features`) it ran once per frame before training. Reading "
+        "and decoding the frames (BENCHMARKS.md, reader) is not included: it comes on top "
+        "of the frames' row.",
+        "",
+        "| input | step p50 (ms) | speed-up |",
+        "|---|---:|---:|",
+        f"| the frames (backbone each step) | {frames:.0f} | 1.00x |",
+        f"| cached features | {cached:.0f} | {frames / cached:.2f}x |",
+    ])  # fmt: skip
+
+
 def main() -> int:
-    """Runs the benchmark and rewrites the model section of BENCHMARKS.md."""
+    """Runs the benchmark and rewrites the model sections of BENCHMARKS.md."""
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--threads", type=int, default=2, help="intra-op threads of both")
     p.add_argument("--iters", type=int, default=200, help="timed calls per variant")
     p.add_argument("--variants", default=",".join(VARIANTS), help="comma list")
     p.add_argument("--no-write", action="store_true", help="print only")
+    p.add_argument("--part", choices=("latency", "train", "all"), default="all")
+    p.add_argument("--train-iters", type=int, default=10, help="timed training steps each")
     args = p.parse_args()
     import onnxruntime as ort
     import torch
+
+    if args.part in ("train", "all"):
+        text = train_section(args.threads, args.train_iters)
+        print(text)
+        if not args.no_write:
+            write_section("model-train", text)
+        if args.part == "train":
+            return 0
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:

@@ -45,12 +45,7 @@ TINY = ModelConfig(
 )  # fmt: skip
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
@@ -354,7 +349,7 @@ def test_euler_sampling_is_ten_steps_from_the_noise():
         a1, _ = m(images, state, ids, mask, noise)
         a2, _ = m(images, state, ids, mask, noise.clone())
         a3, _ = m(images, state, ids, mask, noise + 1.0)
-        hidden, bias = m.encode(images, state, ids, mask)
+        hidden, bias = m.encode(m.vision(images), state, ids, mask)
         kv = m.expert.prepare(hidden)
         x = noise
         for k in range(10):

@@ -22,7 +22,8 @@ def test_every_shipped_config_loads(path):
 
 
 def test_ablation_configs_switch_one_thing_each():
-    base = load_config(ROOT / "configs" / "vla.toml").model
+    reference = load_config(ROOT / "configs" / "vla.toml")
+    base = reference.model
     assert base == type(base)()  # the shipped config is the defaults
     switches = {
         "ablation-no-aux-head.toml": ("aux_head", False),
@@ -35,6 +36,29 @@ def test_ablation_configs_switch_one_thing_each():
         assert getattr(model, key) == value
         others = {k: v for k, v in vars(model).items() if k != key}
         assert others == {k: v for k, v in vars(base).items() if k != key}, name
+        assert load_config(ROOT / "configs" / name).train == reference.train, name
+
+
+def test_a_config_starts_from_its_base_key_by_key(tmp_path):
+    (tmp_path / "a.toml").write_text(
+        'name = "a"\nseed = 3\n[model]\nhidden = 64\nheads = 2\n[train]\nsteps = 9\n'
+    )
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "b.toml").write_text('base = "../a.toml"\nname = "b"\n[model]\nheads = 4\n')
+    c = load_config(tmp_path / "sub" / "b.toml")
+    assert (c.name, c.seed, c.model.hidden, c.model.heads, c.train.steps) == ("b", 3, 64, 4, 9)
+
+
+def test_a_base_that_is_missing_or_circular_is_named(tmp_path):
+    (tmp_path / "a.toml").write_text('base = "b.toml"\n')
+    with pytest.raises(ConfigError, match="b.toml.*does not exist"):
+        load_config(tmp_path / "a.toml")
+    (tmp_path / "b.toml").write_text('base = "a.toml"\n')
+    with pytest.raises(ConfigError, match="comes back to itself"):
+        load_config(tmp_path / "a.toml")
+    (tmp_path / "c.toml").write_text("base = 3\n")
+    with pytest.raises(ConfigError, match="expected a config file name"):
+        load_config(tmp_path / "c.toml")
 
 
 def test_defaults_follow_the_paper():

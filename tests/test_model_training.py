@@ -24,12 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SMOKE = ROOT / "configs" / "smoke.toml"
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _config(**train) -> Config:
@@ -277,3 +272,81 @@ def test_a_small_model_fits_a_small_dataset(tmp_path):
     assert np.abs(actions.numpy() - b["actions"]).mean() < 0.4 * spread
     pose_spread = np.abs(b["target_pose"] - b["target_pose"].mean(0)).mean()
     assert np.abs(pose.numpy() - b["target_pose"]).mean() < 0.2 * pose_spread
+
+
+def test_cached_features_are_the_backbones_on_the_readers_histories(tmp_path):
+    from uavtrack.data import collect, open_dataset
+    from uavtrack.model.features import CachedFeatures
+    from uavtrack.model.modeling import UavTrackVLA
+
+    collect(tmp_path / "data", episodes=2, horizon=6, workers=1)
+    reader = open_dataset(tmp_path / "data")
+    model = UavTrackVLA(replace(_config().model, freeze_vision=True)).eval()
+    cached = CachedFeatures(reader, model.vision, tmp_path / "cache", progress=False)
+    rows = np.array([0, 1, 2, 3, 5, 6, 7, 11])  # the first rows of each episode are padded
+    got = cached.batch(rows)
+    raw = reader.batch(rows)
+    with torch.no_grad():
+        want = model.vision.frame_features(torch.from_numpy(raw["images"])).numpy()
+    np.testing.assert_allclose(got["features"].astype(np.float32), want, rtol=2e-3, atol=2e-3)
+    np.testing.assert_array_equal(got["actions"], raw["actions"])
+    assert got["instruction"] == raw["instruction"] and "images" not in got
+    again = CachedFeatures(reader, model.vision, tmp_path / "cache", progress=False)
+    assert isinstance(again.features, np.memmap)  # read back, not computed again
+    np.testing.assert_array_equal(again.batch(rows)["features"], got["features"])
+
+
+def test_a_training_on_cached_features_resumes_bit_identically(tmp_path):
+    config = _config(steps=4, batch_size=4, micro_batch=2, cache_features=True, augment=False,
+                     dagger=True,
+                     dagger_every=2, dagger_steps=2, dagger_envs=2)  # fmt: skip
+    config = replace(config, model=replace(config.model, freeze_vision=True))
+    data = SyntheticDataset(rows=12)
+    train(config, tmp_path / "whole", dataset=data, progress=False)
+    train(config, tmp_path / "split", dataset=data, progress=False, stop_after=3)
+    train(config, tmp_path / "split", dataset=data, progress=False, resume=True)
+    whole, split = load_checkpoint(tmp_path / "whole"), load_checkpoint(tmp_path / "split")
+    assert whole.step == 4 and whole.dataset == split.dataset
+    for key, value in whole.tensors.items():
+        assert torch.equal(value, split.tensors[key]), key
+
+
+@pytest.mark.parametrize(
+    ("train_keys", "model_keys", "named"),
+    [
+        ({"cache_features": True}, {"freeze_vision": False}, "model.freeze_vision"),
+        ({"cache_features": True, "augment": True}, {"freeze_vision": True}, "train.augment"),
+    ],
+)
+def test_feature_caching_is_refused_where_features_change(train_keys, model_keys, named):
+    from uavtrack.model.configuration import ConfigError
+
+    c = load_config(SMOKE)
+    bad = replace(c, model=replace(c.model, **model_keys), train=replace(c.train, **train_keys))
+    with pytest.raises(ConfigError, match=named):
+        bad.validate()
+
+
+def test_a_dagger_share_of_each_batch_comes_from_the_online_rows():
+    from uavtrack.model.training import batch_indices
+
+    c = _config(batch_size=8, micro_batch=8, dagger_share=0.5)
+    idx = batch_indices(c, rows=100, online=10, step=3, m=0)
+    assert len(idx) == 8 and (idx[4:] >= 90).all() and (idx[:4] < 90).all()
+    np.testing.assert_array_equal(idx, batch_indices(c, rows=100, online=10, step=3, m=0))
+    plain = batch_indices(c, rows=100, online=0, step=3, m=0)  # no rows yet: the stream
+    np.testing.assert_array_equal(plain, sample_indices(c.seed, 100, 24, 8))
+
+
+def test_a_fine_tuning_stage_starts_from_another_runs_ema(tmp_path):
+    data = SyntheticDataset(rows=16)
+    first = _config(steps=2, batch_size=4, micro_batch=2)
+    train(first, tmp_path / "first", dataset=data, progress=False)
+    second = replace(first, train=replace(first.train, init_from=str(tmp_path / "first")))
+    state = train(second, tmp_path / "second", stop_after=0, dataset=data, progress=False)
+    ema = load_checkpoint(tmp_path / "first").state("ema")
+    for key, value in state.model.state_dict().items():
+        assert torch.equal(value, ema[key]), key
+    other = replace(second, model=replace(second.model, hidden=16))
+    with pytest.raises(InvalidParameterError, match="another architecture"):
+        train(other, tmp_path / "third", dataset=data, progress=False)

@@ -20,6 +20,8 @@ import numpy as np
 from ..env import VecEnv
 from ..policy import PolicyBatch
 from ..specs import SEEN_TOWNS
+from .features import BackboneSession
+from .modeling import VisualEncoder
 from .policy import TorchPolicy
 
 KEYS = ("images", "state", "actions", "target_pose")
@@ -79,10 +81,18 @@ def rollout(
 
 
 class AggregatedDataset:
-    """The DAgger rounds so far, in memory and as ``round-NNN.npz`` files in a folder."""
+    """The DAgger rounds so far, in memory and as ``round-NNN.npz`` files in a folder.
 
-    def __init__(self, folder: str | Path) -> None:
+    Args:
+        folder: Where the rounds are saved (and read back by a resumed training).
+        encoder: With a frozen backbone (``train.cache_features``), each round's frames
+            are kept in memory as the backbone's ``features`` instead of ``images``
+            (:mod:`.features`); the files keep the frames.
+    """
+
+    def __init__(self, folder: str | Path, encoder: VisualEncoder | None = None) -> None:
         self.folder = Path(folder)
+        self.backbone = BackboneSession(encoder) if encoder is not None else None
         self.rounds: list[dict[str, Any]] = []
         self.starts = np.zeros(1, dtype=np.int64)
 
@@ -101,6 +111,10 @@ class AggregatedDataset:
         return path
 
     def _append(self, samples: dict[str, Any]) -> None:
+        if self.backbone is not None:
+            images = samples.pop("images")
+            flat = self.backbone(images.reshape(-1, *images.shape[2:]))
+            samples["features"] = flat.reshape(*images.shape[:2], *flat.shape[1:])
         self.rounds.append(samples)
         self.starts = np.append(self.starts, self.starts[-1] + len(samples["state"]))
 
@@ -117,9 +131,10 @@ class AggregatedDataset:
         idx = np.asarray(indices, dtype=np.int64).reshape(-1)
         r = np.searchsorted(self.starts, idx, side="right") - 1
         local = idx - self.starts[r]
+        keys = [k for k in self.rounds[0] if k != "instruction"] if self.rounds else []
         out: dict[str, Any] = {
             k: np.stack([self.rounds[int(a)][k][int(b)] for a, b in zip(r, local, strict=True)])
-            for k in KEYS
+            for k in keys
         }
         out["instruction"] = [
             self.rounds[int(a)]["instruction"][int(b)] for a, b in zip(r, local, strict=True)

@@ -217,7 +217,7 @@ def open_datasets(paths: Sequence[Path]) -> ConcatDataset:
 def check_batch(batch: dict[str, Any], label: str, need_pose: bool) -> None:
     """Raises :class:`InvalidParameterError` for a batch that lacks what training reads."""
     need = [*REQUIRED_KEYS, label] + (["target_pose"] if need_pose else [])
-    missing = [k for k in need if k not in batch]
+    missing = [k for k in need if k not in batch and not (k == "images" and "features" in batch)]
     if missing:
         raise InvalidParameterError(
             f"the dataset's samples lack {', '.join(missing)}; training reads "

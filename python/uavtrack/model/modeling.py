@@ -75,6 +75,7 @@ class VisualEncoder(nn.Module):
         self.pos_embedding = nn.Parameter(torch.zeros(1, self.num_tokens, cfg.hidden))
         if cfg.freeze_vision:
             self.backbone.requires_grad_(False)
+        self.backbone.eval()  # from the start: features computed before any .train() call too
 
     def train(self, mode: bool = True) -> VisualEncoder:
         """As ``nn.Module.train``, but the backbone's batch norm keeps its ImageNet statistics."""
@@ -82,20 +83,34 @@ class VisualEncoder(nn.Module):
         self.backbone.eval()
         return self
 
-    def forward(self, images: Tensor) -> Tensor:
-        """uint8 ``[B, 4, 224, 224, 3]`` to tokens ``[B, T_v, D]`` (history first, oldest first)."""
-        b = images.shape[0]
-        frames = HISTORY_FRAMES
-        x = images.reshape(b * frames, POLICY_FRAME, POLICY_FRAME, 3).permute(0, 3, 1, 2)
-        x = resize_frames(x.to(torch.float32), self.cfg.image_size)
+    def per_frame(self, frames: Tensor) -> Tensor:
+        """uint8 frames ``[T, 224, 224, 3]`` to the backbone's features ``[T, N, C]``."""
+        x = resize_frames(frames.permute(0, 3, 1, 2).to(torch.float32), self.cfg.image_size)
         f = self.backbone.features(self.backbone.normalize(x), self.cfg.vision_stage)
-        f = self.proj(f.flatten(2).transpose(1, 2))  # [B*4, N, D]
-        f = f.reshape(b, frames, self.tokens_per_frame, -1)
-        history = f[:, : frames - 1]
+        return f.flatten(2).transpose(1, 2)
+
+    def frame_features(self, images: Tensor) -> Tensor:
+        """uint8 ``[B, 4, 224, 224, 3]`` to the backbone's features ``[B, 4, N, C]``.
+
+        With a frozen backbone these are fixed, so training can compute them once per frame
+        (``train.cache_features``, :mod:`.features`) and start from :meth:`tokens`.
+        """
+        b = images.shape[0]
+        f = self.per_frame(images.reshape(b * HISTORY_FRAMES, POLICY_FRAME, POLICY_FRAME, 3))
+        return f.reshape(b, HISTORY_FRAMES, self.tokens_per_frame, -1)
+
+    def tokens(self, features: Tensor) -> Tensor:
+        """Backbone features ``[B, 4, N, C]`` to tokens ``[B, T_v, D]`` (history first)."""
+        f = self.proj(features.to(self.proj.weight.dtype))  # [B, 4, N, D]
+        history = f[:, : HISTORY_FRAMES - 1]
         if self.compress is not None:
             history = self.compress(history.transpose(2, 3)).transpose(2, 3)
-        tokens = torch.cat([history.flatten(1, 2), f[:, frames - 1]], dim=1)
+        tokens = torch.cat([history.flatten(1, 2), f[:, HISTORY_FRAMES - 1]], dim=1)
         return tokens + self.pos_embedding
+
+    def forward(self, images: Tensor) -> Tensor:
+        """uint8 ``[B, 4, 224, 224, 3]`` to tokens ``[B, T_v, D]`` (history first, oldest first)."""
+        return self.tokens(self.frame_features(images))
 
 
 class GroundingHead(nn.Module):
@@ -208,19 +223,26 @@ class UavTrackVLA(nn.Module):
         return self.vision.num_tokens
 
     def encode(
-        self, images: Tensor, state: Tensor, ids: Tensor, mask: Tensor
+        self, visual: Tensor, state: Tensor, ids: Tensor, mask: Tensor
     ) -> tuple[Tensor, Tensor]:
-        """Fused tokens ``[B, T, D]`` and their attention bias ``[B, 1, 1, T]``."""
-        b = images.shape[0]
-        parts = [self.vision(images) + self.modality[0]]
-        masks = [torch.ones(b, parts[0].shape[1], dtype=torch.int64, device=images.device)]
+        """Fused tokens ``[B, T, D]`` and their attention bias ``[B, 1, 1, T]``.
+
+        Args:
+            visual: The visual tokens ``[B, T_v, D]`` (:class:`VisualEncoder`).
+            state: S_t ``[B, 4]``.
+            ids: Instruction token ids ``[B, L]``.
+            mask: Their attention mask ``[B, L]``.
+        """
+        b = visual.shape[0]
+        parts = [visual + self.modality[0]]
+        masks = [torch.ones(b, parts[0].shape[1], dtype=torch.int64, device=visual.device)]
         if self.text is not None:
             words = self.text_proj(self.text(ids, mask)) + self.modality[1]
             parts.append(words)
             masks.append(mask.to(torch.int64))
         s = self.state_proj(self.normalizer.normalize("state", state)) + self.modality[2]
         parts.append(s[:, None, :])
-        masks.append(torch.ones(b, 1, dtype=torch.int64, device=images.device))
+        masks.append(torch.ones(b, 1, dtype=torch.int64, device=visual.device))
         h = torch.cat(parts, dim=1)
         bias = key_bias(torch.cat(masks, dim=1), h.dtype)
         for block in self.fusion:
@@ -245,7 +267,7 @@ class UavTrackVLA(nn.Module):
 
         Without the grounding head the pose is zeros (the export then leaves it out).
         """
-        hidden, bias = self.encode(images, state, ids, mask)
+        hidden, bias = self.encode(self.vision(images), state, ids, mask)
         actions = self.normalizer.denormalize("actions", self.sample(hidden, bias, noise))
         if self.head is None:
             pose = torch.zeros(images.shape[0], TARGET_POSE_DIM, device=images.device)
@@ -264,14 +286,19 @@ class UavTrackVLA(nn.Module):
         """``loss = pos_weight * L_pos + flow_weight * L_flow`` and its parts (MSE each).
 
         Args:
-            batch: ``images``, ``state``, ``ids``, ``mask``, ``actions`` (physical) and
-                ``target_pose`` (physical; read only with the grounding head).
+            batch: ``images`` (or the backbone's ``features``, :meth:`VisualEncoder.tokens`),
+                ``state``, ``ids``, ``mask``, ``actions`` (physical) and ``target_pose``
+                (physical; read only with the grounding head).
             noise: Standard-normal noise ``[B, 25, 4]``.
             t: Flow times ``[B]`` (:func:`sample_time`).
             pos_weight: The weight of L_pos (the paper's 2).
             flow_weight: The weight of L_flow (the paper's 0.1).
         """
-        hidden, bias = self.encode(batch["images"], batch["state"], batch["ids"], batch["mask"])
+        if "features" in batch:
+            visual = self.vision.tokens(batch["features"])
+        else:
+            visual = self.vision(batch["images"])
+        hidden, bias = self.encode(visual, batch["state"], batch["ids"], batch["mask"])
         target = self.normalizer.normalize("actions", batch["actions"])
         x_t, u = flow_pair(target, noise, t)
         flow = F.mse_loss(self.expert(x_t, t, self.expert.prepare(hidden), bias), u)

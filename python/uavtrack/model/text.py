@@ -139,20 +139,17 @@ class _Encoder(nn.Module):
         self.layer = nn.ModuleList(BertLayer() for _ in range(LAYERS))
 
 
-class MiniLM(nn.Module):
-    """all-MiniLM-L6-v2's transformer: token ids to contextual vectors ``[B, L, 384]``.
+class _PrunedVocab(nn.Module):
+    """A module that keeps only some token ids' embedding rows; the others read ``[UNK]``'s.
 
     Args:
-        keep_ids: Token ids whose embedding rows are kept (others read ``[UNK]``'s row);
-            None keeps the whole vocabulary.
+        keep_ids: Token ids whose rows are kept, in row order; None keeps all 30522.
     """
 
-    def __init__(self, keep_ids: list[int] | None = None) -> None:
+    def __init__(self, keep_ids: list[int] | None) -> None:
         super().__init__()
-        rows = VOCAB if keep_ids is None else len(keep_ids)
-        self.embeddings = _Embeddings(rows)
-        self.encoder = _Encoder()
         self.keep_ids = keep_ids
+        self.num_rows = VOCAB if keep_ids is None else len(keep_ids)
         self.vocab_map: Tensor | None
         if keep_ids is None:
             self.vocab_map = None
@@ -162,6 +159,20 @@ class MiniLM(nn.Module):
     def rows(self, ids: Tensor) -> Tensor:
         """The embedding rows of token ids (through the vocabulary map when pruned)."""
         return ids if self.vocab_map is None else self.vocab_map[ids]
+
+
+class MiniLM(_PrunedVocab):
+    """all-MiniLM-L6-v2's transformer: token ids to contextual vectors ``[B, L, 384]``.
+
+    Args:
+        keep_ids: Token ids whose embedding rows are kept (others read ``[UNK]``'s row);
+            None keeps the whole vocabulary.
+    """
+
+    def __init__(self, keep_ids: list[int] | None = None) -> None:
+        super().__init__(keep_ids)
+        self.embeddings = _Embeddings(self.num_rows)
+        self.encoder = _Encoder()
 
     def forward(self, ids: Tensor, mask: Tensor) -> Tensor:
         """Contextual token vectors ``[B, L, 384]`` of ids and mask int64 ``[B, L]``."""
@@ -208,7 +219,7 @@ def mean_pool(x: Tensor, mask: Tensor) -> Tensor:
     return F.normalize(pooled, dim=-1)
 
 
-class StaticText(nn.Module):
+class StaticText(_PrunedVocab):
     """A static per-token table from MiniLM, plus a learnable position embedding.
 
     Args:
@@ -217,21 +228,13 @@ class StaticText(nn.Module):
     """
 
     def __init__(self, keep_ids: list[int] | None, max_tokens: int) -> None:
-        super().__init__()
-        rows = VOCAB if keep_ids is None else len(keep_ids)
-        self.table = nn.Embedding(rows, WIDTH)
+        super().__init__(keep_ids)
+        self.table = nn.Embedding(self.num_rows, WIDTH)
         self.position = nn.Parameter(torch.zeros(1, max_tokens, WIDTH))
-        self.keep_ids = keep_ids
-        self.vocab_map: Tensor | None
-        if keep_ids is None:
-            self.vocab_map = None
-        else:
-            self.register_buffer("vocab_map", _vocab_map(keep_ids))
 
     def forward(self, ids: Tensor, mask: Tensor) -> Tensor:
         """Token vectors ``[B, L, 384]`` (the mask is applied later, in the fusion)."""
-        rows = ids if self.vocab_map is None else self.vocab_map[ids]
-        return self.table(rows) + self.position[:, : ids.shape[1]]
+        return self.table(self.rows(ids)) + self.position[:, : ids.shape[1]]
 
     @torch.no_grad()
     def init_from(self, minilm: MiniLM, batch: int = 256) -> None:

@@ -164,12 +164,13 @@ def normalization_stats(dataset: TrainingDataset, config: Config) -> dict:
 
 
 def _to_tensors(raw: dict[str, Any], tokens: Tokens, label: str, g: torch.Generator | None) -> dict:
-    images = torch.from_numpy(np.ascontiguousarray(raw["images"]))
-    if g is not None:
-        images = augment(images, g)
+    if "features" in raw:  # train.cache_features: the backbone's, computed once per frame
+        visual = {"features": torch.from_numpy(np.ascontiguousarray(raw["features"]))}
+    else:
+        images = torch.from_numpy(np.ascontiguousarray(raw["images"]))
+        visual = {"images": augment(images, g) if g is not None else images}
     ids, mask = tokens(list(raw["instruction"]))
-    out = {
-        "images": images,
+    out = visual | {
         "state": torch.from_numpy(np.asarray(raw["state"], dtype=np.float32)),
         "actions": torch.from_numpy(np.asarray(raw[label], dtype=np.float32)),
         "ids": ids,
@@ -180,10 +181,34 @@ def _to_tensors(raw: dict[str, Any], tokens: Tokens, label: str, g: torch.Genera
     return out
 
 
+def batch_indices(config: Config, rows: int, online: int, step: int, m: int) -> np.ndarray:
+    """Micro-batch `m` of `step`: rows of the endless per-epoch permutations of the dataset.
+
+    With DAgger rows (the last `online` of `rows`) and ``train.dagger_share`` > 0, that share
+    of the micro-batch is drawn from them instead (with replacement, seeded by the step).
+    """
+    t = config.train
+    start = step * t.batch_size + m * t.micro_batch
+    k = int(round(t.dagger_share * t.micro_batch)) if online else 0
+    if k == 0:
+        return sample_indices(config.seed, rows, start, t.micro_batch)
+    offline = rows - online
+    base = sample_indices(config.seed, offline, start, t.micro_batch - k)
+    g = np.random.default_rng([config.seed, step, m, 5])
+    return np.concatenate([base, offline + g.integers(0, online, size=k)])
+
+
 def train_step(
-    state: TrainState, dataset: TrainingDataset, tokens: Tokens, config: Config
+    state: TrainState,
+    dataset: TrainingDataset,
+    tokens: Tokens,
+    config: Config,
+    online: int = 0,
 ) -> dict[str, float]:
-    """One optimiser step over the global batch (micro-batches accumulated)."""
+    """One optimiser step over the global batch (micro-batches accumulated).
+
+    `online` is the number of DAgger rows at the end of `dataset` (:func:`batch_indices`).
+    """
     t = config.train
     step = state.step
     lr = learning_rate(step, config)
@@ -196,9 +221,7 @@ def train_step(
     state.optimizer.zero_grad(set_to_none=True)
     sums = {"loss": 0.0, "pos": 0.0, "flow": 0.0}
     for m in range(accum):
-        idx = sample_indices(
-            config.seed, len(dataset), step * t.batch_size + m * t.micro_batch, t.micro_batch
-        )
+        idx = batch_indices(config, len(dataset), online, step, m)
         batch = _to_tensors(dataset.batch(idx), tokens, t.label, g if t.augment else None)
         noise = torch.randn(t.micro_batch, *batch["actions"].shape[1:], generator=g)
         flow_t = sample_time(t.micro_batch, g)
@@ -313,7 +336,18 @@ def _start(config: Config, out: Path, resume: bool, dataset: TrainingDataset) ->
         return TrainState(model, ema, opt, params, ckpt.step, rows)
     if resume:
         print(f"no checkpoint in {out / 'checkpoints'}; starting from step 0")
-    model.normalizer.set_stats(normalization_stats(dataset, config))
+    init = config.init_path()
+    if init is not None:  # a fine-tuning stage: the EMA weights and statistics of another run
+        start = load_checkpoint(init)
+        if start.config.model != config.model:
+            raise InvalidParameterError(
+                f"train.init_from {init} holds another architecture; its [model] table must "
+                "equal this config's"
+            )
+        model.load_state_dict(start.state("ema"), strict=True)
+        print(f"starting from {start.path} (step {start.step}, EMA weights)")
+    else:
+        model.normalizer.set_stats(normalization_stats(dataset, config))
     model.to(config.train.device)
     opt, params = build_optimizer(model, config)
     return TrainState(model, Ema(model, config.train.ema_decay), opt, params)
@@ -352,12 +386,21 @@ def train(
     fingerprint = dataset_fingerprint(whole)
     base, val = split(whole, config.train.val_fraction)
     state = _start(config, folder, resume, base)
+    if config.train.cache_features:
+        from .features import CachedFeatures
+
+        cache = config.feature_path() or folder / "features"
+        parts = whole.parts if isinstance(whole, ConcatDataset) else [whole]
+        encoder = state.model.vision
+        whole = ConcatDataset([CachedFeatures(p, encoder, cache, progress) for p in parts])
+        base, val = split(whole, config.train.val_fraction)
     data: TrainingDataset = base
     agg = None
     if config.train.dagger:
         from .dagger import AggregatedDataset
 
-        agg = AggregatedDataset(folder / "dagger")
+        cached = state.model.vision if config.train.cache_features else None
+        agg = AggregatedDataset(folder / "dagger", cached)
         agg.load(_rounds_before(state.step, config.train.dagger_every))
         if len(agg):
             data = ConcatDataset([base, agg])
@@ -380,7 +423,7 @@ def train(
             _dagger_round(state, config, agg)
             data = ConcatDataset([base, agg])
             fingerprint = fingerprint | {"dagger": agg.fingerprint()}
-        m = train_step(state, data, tokens, config)
+        m = train_step(state, data, tokens, config, len(agg) if agg is not None else 0)
         last = state.step == end or time.monotonic() >= deadline
         if validate is not None and (state.step % config.train.val_every == 0 or last):
             m |= validate(state.ema)
