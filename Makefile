@@ -5,10 +5,11 @@ PYTHON ?= python3
 # '.[train]'); without it, mypy checks the rest of the package (the config module included).
 MYPY_EXCLUDE := $(shell $(PYTHON) -c "import torch" 2>/dev/null || echo "--exclude 'python/uavtrack/model/(?!configuration|__init__)[a-z_]+[.]py$$'")
 
-.PHONY: help install test test-fast test-rust test-python bench lint fmt run clean verify-lerobot
+.PHONY: help install test test-fast test-rust test-python bench lint fmt run clean verify-lerobot \
+	reference-model reference-eval
 
 help: ## list the targets
-	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "} {printf "  %-12s %s\n", $$1, $$2}'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "} {printf "  %-16s %s\n", $$1, $$2}'
 
 install: ## build the Rust core and install the package with test tools
 	$(PYTHON) -m pip install '.[test]'
@@ -48,6 +49,22 @@ fmt: ## format Rust and Python sources
 
 run: ## the main job: expert and hover baselines on all towns
 	uavtrack run-expert --episodes-per-cell 20
+
+# The reference model's whole recipe (docs/MODEL.md); every step resumes where it stopped.
+BUNDLED := python/uavtrack/policies/uavtrack-vla.onnx
+
+reference-model: ## needs [train]: collect 150,000 frames, train configs/vla.toml, export into the package (~90 min)
+	uavtrack collect --out data/train --frames 150000 --resume
+	uavtrack train configs/vla.toml --out runs/uavtrack-vla --resume
+	uavtrack export runs/uavtrack-vla --out $(BUNDLED)
+
+reference-eval: ## the bundled model and hover on the seen, unseen and zero-shot suites; tables in docs/
+	for s in seen unseen zero-shot; do \
+	  uavtrack evaluate vla --suite $$s --batch 8 --resume --no-progress && \
+	  uavtrack evaluate hover --suite $$s --resume --no-progress || exit $$?; done
+	uavtrack report --paper results/uavtrack-vla-seen results/hover-seen --out docs/results/seen
+	uavtrack report --paper results/uavtrack-vla-unseen results/hover-unseen --out docs/results/unseen
+	uavtrack report --paper results/uavtrack-vla-zero-shot results/hover-zero-shot --out docs/results/zero-shot
 
 clean: ## remove build outputs
 	cargo clean

@@ -426,8 +426,12 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--precipitation", type=float, help="override rain (0-40)")
     v.set_defaults(func=cmd_render)
 
-    e = sub.add_parser("evaluate", help="evaluate a policy (.onnx or expert / hover) on a suite")
-    e.add_argument("policy", help="an .onnx file (policy contract v1) or expert, hover, perturbed")
+    e = sub.add_parser("evaluate", help="evaluate a policy (.onnx, vla, expert ...) on a suite")
+    e.add_argument(
+        "policy",
+        help="an .onnx file (policy contract v1), vla (the bundled reference model), or a "
+        "built-in: expert, hover, perturbed",
+    )
     e.add_argument("--suite", default="seen", choices=SUITES)
     e.add_argument("--towns", help="override the suite's towns: a comma list, seen or unseen")
     e.add_argument("--targets", default=None, type=lambda s: _split(s, TARGET_TYPES, "targets"))

@@ -14,7 +14,7 @@ import numpy as np
 
 from .contract import META_NAME, META_TOKENIZER, check_session, load_tokenizer
 from .errors import InvalidParameterError, PolicyContractError, PolicyLoadError, PolicyRuntimeError
-from .policy import PolicyBatch, PolicyInputs
+from .policy import BUNDLED_POLICIES, PolicyBatch, PolicyInputs
 from .scoring import BUILTIN_POLICIES
 
 # Execution providers per device name, best first; the CPU provider is always the fallback.
@@ -71,7 +71,7 @@ class OnnxPolicy:
         if not p.is_file():
             raise PolicyLoadError(
                 f"policy {str(path)!r} is not a file; expected an .onnx model or one of "
-                f"{', '.join(BUILTIN_POLICIES)}"
+                f"{', '.join((*BUILTIN_POLICIES, *BUNDLED_POLICIES))}"
             )
         options = ort.SessionOptions()
         options.log_severity_level = 4  # errors reach the caller as exceptions, not logs

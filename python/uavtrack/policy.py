@@ -20,6 +20,30 @@ from .protocol import ACTION_DIM, CHUNK_LEN
 from .scoring import BUILTIN_POLICIES
 
 CHUNK_SHAPE = (CHUNK_LEN, ACTION_DIM)
+# Trained models shipped inside the package (uavtrack/policies/), by the name that evaluates
+# them: the reference UAV-Track VLA (docs/MODEL.md), trained with `make reference-model`.
+BUNDLED_POLICIES: dict[str, str] = {"vla": "uavtrack-vla.onnx"}
+
+
+def bundled_policy_path(name: str) -> Path:
+    """The file of the bundled policy `name` (:data:`BUNDLED_POLICIES`).
+
+    Raises:
+        PolicyLoadError: `name` is not bundled, or its file is missing from this installation.
+    """
+    from .errors import PolicyLoadError
+
+    if name not in BUNDLED_POLICIES:
+        raise PolicyLoadError(
+            f"unknown bundled policy {name!r}; expected one of {', '.join(BUNDLED_POLICIES)}"
+        )
+    path = Path(__file__).parent / "policies" / BUNDLED_POLICIES[name]
+    if not path.is_file():
+        raise PolicyLoadError(
+            f"the bundled policy {name!r} is missing from this installation ({path}); "
+            "reinstall uavtrack, or train and export one with `make reference-model`"
+        )
+    return path
 
 
 @dataclass(frozen=True)
@@ -173,7 +197,7 @@ def _as_float32(policy: Policy, what: str, value: Any, shape: tuple[int, ...]) -
 def load_policy(
     policy: str | Path | Policy, device: str | list[str] = "cpu", threads: int = 0
 ) -> Policy:
-    """A policy from a built-in name, an ``.onnx`` path, or an object that is a :class:`Policy`.
+    """A policy from a built-in or bundled name, an ``.onnx`` path, or a :class:`Policy` object.
 
     Raises:
         InvalidParameterError: `policy` is neither a name, a path nor a :class:`Policy`.
@@ -182,6 +206,8 @@ def load_policy(
 
     if isinstance(policy, str) and policy in BUILTIN_POLICIES:
         return BuiltinPolicy(policy)
+    if isinstance(policy, str) and policy in BUNDLED_POLICIES:
+        return OnnxPolicy(bundled_policy_path(policy), device=device, threads=threads)
     if isinstance(policy, str | Path):
         return OnnxPolicy(policy, device=device, threads=threads)
     candidate: object = policy  # typed as a Policy, but a user may pass anything
@@ -190,7 +216,8 @@ def load_policy(
     missing = [m for m in ("name", "inputs", "run") if not hasattr(candidate, m)]
     why = f"it lacks {', '.join(missing)}" if missing else "its inputs is not a PolicyInputs"
     raise InvalidParameterError(
-        f"invalid policy {type(candidate).__name__}: {why}; expected a built-in name "
-        f"({', '.join(BUILTIN_POLICIES)}), an .onnx path, or an object with name, inputs "
-        "(uavtrack.PolicyInputs) and run(batch) (the uavtrack.Policy protocol)"
+        f"invalid policy {type(candidate).__name__}: {why}; expected a built-in or bundled "
+        f"name ({', '.join((*BUILTIN_POLICIES, *BUNDLED_POLICIES))}), an .onnx path, or an "
+        "object with name, inputs (uavtrack.PolicyInputs) and run(batch) (the uavtrack.Policy "
+        "protocol)"
     )
