@@ -89,7 +89,12 @@ def _storage(tmp: Path) -> list[dict]:
     recs = record_episodes([p["spec"] for p in planned], [p["source"] for p in planned], 0)
     episodes = [r["frames"] for r in recs]
     ways = [
-        _video("H.264 veryfast CRF 23, GOP 2 (chosen)", "libx264", VIDEO_OPTIONS),
+        _video("H.264 veryfast CRF 23, GOP 2, no MB-tree (chosen)", "libx264", VIDEO_OPTIONS),
+        _video(
+            "H.264 veryfast CRF 23, GOP 2, MB-tree (x264's default; not deterministic)",
+            "libx264",
+            {**VIDEO_OPTIONS, "mbtree": "1"},
+        ),
         _video(
             "H.264 ultrafast CRF 23, GOP 2", "libx264", {**VIDEO_OPTIONS, "preset": "ultrafast"}
         ),

@@ -5,7 +5,10 @@ from __future__ import annotations
 import errno
 import json
 import os
+import platform
 import shutil
+import subprocess
+import sys
 from fractions import Fraction
 from pathlib import Path
 
@@ -236,9 +239,32 @@ def test_replay_from_the_spec_reproduces_the_episode_bit_for_bit(ds: Path) -> No
         copy = video.with_name("replay.mp4")
         try:
             encode_mp4(again["frames"], copy, 5)
-            assert copy.read_bytes() == video.read_bytes()
+            if copy.read_bytes() != video.read_bytes():  # say which half differs
+                same = np.array_equal(decode_mp4(copy), decode_mp4(video))
+                where = "the encoder, from equal frames" if same else "the decoded frames"
+                pytest.fail(f"episode {k}: the replayed video's bytes differ ({where})")
         finally:
             copy.unlink(missing_ok=True)
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="MALLOC_PERTURB_ is glibc's")
+def test_the_encoders_bytes_do_not_depend_on_uninitialised_memory(ds: Path, tmp_path: Path) -> None:
+    # glibc fills fresh allocations with MALLOC_PERTURB_'s complement: an encoder that reads
+    # memory it never wrote gives other bytes under other values. x264's macroblock tree did
+    # (every episode here), which once made a replay's video differ from the collected one.
+    frames = tmp_path / "frames.npy"
+    np.save(frames, decode_mp4(ds / lr.video_path(0)))
+    script = (
+        "import sys, numpy as np; from uavtrack.data.video import encode_mp4; "
+        "encode_mp4(np.load(sys.argv[1]), sys.argv[2], 5)"
+    )
+    videos = []
+    for perturb in ("0", "1", "170"):
+        out = tmp_path / f"perturb-{perturb}.mp4"
+        env = {**os.environ, "MALLOC_PERTURB_": perturb}
+        subprocess.run([sys.executable, "-c", script, frames, out], env=env, check=True)
+        videos.append(out.read_bytes())
+    assert videos[1] == videos[0] and videos[2] == videos[0]
 
 
 def test_rows_are_what_the_harness_world_shows_and_the_chunk_it_is_given(ds: Path) -> None:

@@ -7,7 +7,11 @@ comes from encoding several episodes at once, and PyAV releases the GIL while it
 
 The settings (``VIDEO_OPTIONS``) are chosen by measurement (``benchmarks/collect_bench.py``,
 docs/DATASETS.md): H.264 ``veryfast`` at CRF 23 with a keyframe every 2 frames (LeRobot's GOP)
-so that a 4-frame history decodes from at most one keyframe back.
+so that a 4-frame history decodes from at most one keyframe back, and without x264's
+macroblock-tree rate control: with this GOP it reads uninitialised memory, so the same frames
+gave other bytes now and then (the same pixels once decoded); ``MALLOC_PERTURB_=1`` changed
+every episode's bytes with it on and none with it off (tests/test_collect.py). Off, a video is
+about 6% larger and 0.3 dB better.
 """
 
 from __future__ import annotations
@@ -22,7 +26,13 @@ import numpy as np
 
 CODEC = "libx264"
 PIX_FMT = "yuv420p"
-VIDEO_OPTIONS: dict[str, str] = {"preset": "veryfast", "crf": "23", "g": "2", "bf": "0"}
+VIDEO_OPTIONS: dict[str, str] = {
+    "preset": "veryfast",
+    "crf": "23",
+    "g": "2",
+    "bf": "0",
+    "mbtree": "0",  # deterministic bytes (see above)
+}
 
 
 def encode_mp4(
