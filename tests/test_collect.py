@@ -291,13 +291,18 @@ def test_rows_are_what_the_harness_world_shows_and_the_chunk_it_is_given(ds: Pat
     assert not rec["frames"][:, :28].any() and not rec["frames"][:, -28:].any()
 
 
-def test_expert_episodes_store_the_continuous_plan(ds: Path) -> None:
+def test_every_episode_stores_the_clean_experts_plan(ds: Path) -> None:
     sources = {e["episode_index"]: e["source"] for e in _jsonl(ds / "meta/episodes.jsonl")}
     assert "expert" in sources.values() and "perturbed" in sources.values()
     for k, source in sources.items():
         cols = _episode(ds, k)
-        same = np.array_equal(cols["action"], cols["action.plan"])
-        assert same == (source == "perturbed"), (k, source)
+        action, plan = cols["action"], cols["action.plan"]
+        assert not np.array_equal(action, plan), (k, source)
+        gap = float(np.abs(action - plan).mean())
+        if source == "expert":  # the quantiser moves by at most a step, and keeps the sum
+            assert gap < 0.5, (k, gap)
+        else:  # the noise: the plan is the clean controller, not the chunk that was flown
+            assert gap > 1e-3, (k, gap)
 
 
 def test_video_frames_are_at_i_over_fps_and_decode_the_history(ds: Path) -> None:

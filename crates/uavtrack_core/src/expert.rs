@@ -102,10 +102,11 @@ impl Expert {
 
     /// The chunk to execute for the current state (quantised to the human step sizes in
     /// [`ExpertMode::Expert`] mode) and, when `with_plan`, the expert's continuous plan beside
-    /// it: in [`ExpertMode::Expert`] mode the same controller from the same state without the
-    /// quantiser (the executed chunk is unchanged, bit for bit, and the plan leaves the
-    /// expert's state alone); in [`ExpertMode::Perturbed`] mode the executed chunk is already
-    /// continuous and the plan is a copy of it. Without `with_plan` the plan is not computed.
+    /// it: the [`ExpertMode::Expert`] controller from the same state without the quantiser,
+    /// in either mode. In [`ExpertMode::Perturbed`] mode that is the clean expert's answer to
+    /// the state the noise led to (DART's label: perturb what is flown, not what is taught).
+    /// The plan leaves the expert's state alone, so the executed chunk is unchanged, bit for
+    /// bit. Without `with_plan` the plan is not computed.
     #[allow(clippy::too_many_arguments)]
     pub fn plan(
         &mut self,
@@ -129,11 +130,7 @@ impl Expert {
             config,
         };
         let executed = self.rollout(mode, true, &ctx);
-        let continuous = match (with_plan, mode) {
-            (false, _) => None,
-            (true, ExpertMode::Expert) => Some(self.rollout(mode, false, &ctx)),
-            (true, ExpertMode::Perturbed) => Some(executed),
-        };
+        let continuous = with_plan.then(|| self.rollout(ExpertMode::Expert, false, &ctx));
         (executed, continuous)
     }
 

@@ -90,8 +90,8 @@ pub struct Recording {
     pub state: Vec<f32>,
     /// The executed chunk (what was passed to [`World::step`]), `[steps, 25, 4]`.
     pub action: Vec<f32>,
-    /// The expert's continuous plan before quantisation, `[steps, 25, 4]` (equal to `action`
-    /// for the perturbed expert).
+    /// The clean expert's continuous plan from the same state, `[steps, 25, 4]`: `action`
+    /// before quantisation for the expert, the unperturbed answer for the perturbed expert.
     pub plan: Vec<f32>,
     /// `P_t`, the target in the UAV body frame, `[steps, 4]`.
     pub target_pose: Vec<f32>,
@@ -254,11 +254,9 @@ mod tests {
             let again = record_episodes(&[(spec.clone(), mode)], &config, 2, false).unwrap();
             assert_eq!(again[0].frames, rec.frames);
             assert_eq!(again[0].action, rec.action);
-            if mode == ExpertMode::Perturbed {
-                assert_eq!(rec.plan, rec.action);
-            } else {
-                assert_ne!(rec.plan, rec.action, "the quantised chunk equals the plan");
-            }
+            // Both modes store the clean expert's continuous plan: not the quantised chunk,
+            // not the perturbed one.
+            assert_ne!(rec.plan, rec.action, "the executed chunk equals the plan");
         }
     }
 

@@ -52,7 +52,8 @@ def card_text(config: CollectConfig, episodes: Sequence[dict[str, Any]]) -> str:
         "closed-loop benchmark (after UAV-Track VLA) by its privileged experts: `expert` "
         "(steps quantised to the human demonstrations' step sizes; the continuous plan is "
         "stored beside the executed chunk as `action.plan`) and `perturbed` (continuous "
-        "noise with a 0.6 regression toward the anchor pose, suspended near obstacles).",
+        "noise with a 0.6 regression toward the anchor pose, suspended near obstacles; "
+        "`action.plan` holds the clean expert's plan from each state the noise led to).",
         "",
         f"- **Episodes:** {len(episodes)}; **frames:** {frames} (5 Hz)",
         f"- **Formats:** {', '.join(config.formats)} (layout: docs/DATASETS.md of uavtrack)"

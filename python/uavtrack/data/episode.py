@@ -66,8 +66,9 @@ class RecordedEpisode:
         state: float32 [T, 4], ``S_t`` (vx, vy, vz in m/s, yaw rate in rad/s, body frame).
         action: float32 [T, 25, 4], the executed chunk (dx, dy, dz in m, dyaw in rad from the
             pose at t, egocentric), as the policy contract's ``actions``.
-        plan: float32 [T, 25, 4], the expert's continuous plan before quantisation (equal to
-            `action` for ``perturbed``).
+        plan: float32 [T, 25, 4], the clean expert's continuous plan from the same state:
+            `action` before quantisation for ``expert``, the unperturbed answer for
+            ``perturbed`` (DART's label).
         target_pose: float32 [T, 4], ``P_t`` (the target in the UAV body frame).
         uav_pose: float32 [T, 4], the UAV's absolute pose (x, y, z in m, yaw in rad).
         tracked: bool [T], whether observation `t` was tracked (row 0: the start preview).
