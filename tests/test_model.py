@@ -312,6 +312,40 @@ def test_loss_is_two_pos_plus_a_tenth_flow():
     assert m.vision.pos_embedding.grad is not None
 
 
+def test_pose_to_expert_reads_the_heads_estimate_and_leaves_the_head_to_its_loss():
+    m = UavTrackVLA(replace(TINY, pose_to_expert=True))
+    images, state, ids, mask, noise = _inputs()
+    hidden, bias = m.encode(m.vision(images), state, ids, mask)
+    kv = m.expert.prepare(hidden)
+    t = sample_time(2)
+    pose = m.expert_pose(hidden, bias)
+    assert pose is not None and not pose.requires_grad
+    with torch.no_grad():
+        v = m.expert(noise, t, kv, bias, pose)
+        assert not torch.allclose(v, m.expert(noise, t, kv, bias, pose + 1.0))
+    # The flow loss alone reaches the expert's pose input, not the head.
+    batch = {"images": images, "state": state, "ids": ids, "mask": mask,
+             "actions": torch.randn(2, 25, 4), "target_pose": torch.randn(2, 4)}  # fmt: skip
+    m.losses(batch, noise, t)["flow"].backward()
+    assert m.expert.pose_in is not None and m.expert.pose_in.weight.grad is not None
+    assert m.head is not None and m.head.query.grad is None
+    # The policy samples with the same estimate.
+    m.eval()
+    with torch.no_grad():
+        actions, _ = m(images, state, ids, mask, noise)
+        hidden, bias = m.encode(m.vision(images), state, ids, mask)
+        want = m.sample(hidden, bias, noise, m.expert_pose(hidden, bias))
+    assert torch.allclose(actions, m.normalizer.denormalize("actions", want), atol=1e-6)
+
+
+def test_without_pose_to_expert_the_expert_has_no_pose_input():
+    m = UavTrackVLA(TINY)
+    assert m.expert.pose_in is None
+    images, state, ids, mask, _ = _inputs()
+    hidden, bias = m.encode(m.vision(images), state, ids, mask)
+    assert m.expert_pose(hidden, bias) is None
+
+
 # ---- flow matching ---------------------------------------------------------------------
 
 

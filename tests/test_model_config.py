@@ -84,6 +84,10 @@ def test_relative_datasets_resolve_against_the_config_file(tmp_path):
         ('[model]\ntext_encoder = "gpt"\n', "model.text_encoder is 'gpt'; expected one of"),
         ("[model]\naux_head = 1\n", "model.aux_head is 1; expected true or false"),
         ("[model]\nhidden = 250\nheads = 4\n", "not a multiple of model.heads"),
+        (
+            "[model]\naux_head = false\npose_to_expert = true\n",
+            "model.pose_to_expert needs model.aux_head = true",
+        ),
         ('[train]\nsteps = "many"\n', "train.steps is 'many'; expected an integer"),
         ("[train]\nbatch_size = 64\nmicro_batch = 10\n", "not a multiple of train.micro_batch"),
         ("[train]\ndagger_beta = 1.5\n", "train.dagger_beta is 1.5"),

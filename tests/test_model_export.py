@@ -140,6 +140,19 @@ def test_ablation_export_keeps_the_contract_inputs(tmp_path):
     assert len(session.get_inputs()) == 5
 
 
+def test_a_pose_reading_expert_exports_within_parity(tmp_path):
+    import onnxruntime as ort
+
+    torch.set_num_threads(1)
+    cfg = replace(TINY, pose_to_expert=True)
+    model = _model(cfg)
+    path = tmp_path / "pose.onnx"
+    result = export_model(model, path, Config(name="pose", model=cfg))
+    assert result is not None and result.ok and result.target_pose is not None
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert check_session(session) == []
+
+
 def test_torch_policy_runs_in_the_harness_like_its_export(exported, tmp_path):
     from uavtrack.model.policy import TorchPolicy
 

@@ -67,6 +67,10 @@ class ModelConfig:
         compression_ratio: N -> ceil(N / ratio) tokens per history frame (the paper's 4).
         aux_head: The spatial-aware auxiliary grounding head and its loss (off: ``w/o Aux
             Head``; the export then has no ``target_pose`` output).
+        pose_to_expert: The action expert also reads the grounding head's pose estimate,
+            added to each action token (not in the paper, whose expert reads only the fused
+            tokens; it gives the actions a path from the frames that the state cannot
+            replace, docs/MODEL.md). Needs ``aux_head``.
         hidden: The fusion transformer's width D.
         fusion_layers: Transformer layers over visual, instruction and state tokens.
         heads: Attention heads (fusion, grounding head, action expert).
@@ -90,6 +94,7 @@ class ModelConfig:
     temporal_compression: bool = True
     compression_ratio: int = 4
     aux_head: bool = True
+    pose_to_expert: bool = False
     hidden: int = 256
     fusion_layers: int = 3
     heads: int = 4
@@ -116,6 +121,11 @@ class ModelConfig:
                 )
         _positive(self, "model", ("max_tokens", "compression_ratio", "hidden", "heads"))
         _positive(self, "model", ("mlp_ratio", "action_hidden", "action_layers", "euler_steps"))
+        if self.pose_to_expert and not self.aux_head:
+            raise ConfigError(
+                "model.pose_to_expert needs model.aux_head = true (the pose comes from the "
+                "grounding head)"
+            )
         if self.fusion_layers < 0:
             raise ConfigError(f"model.fusion_layers is {self.fusion_layers}; expected >= 0")
         _fraction(self, "model", ("dropout",))
@@ -139,8 +149,8 @@ class TrainConfig:
         ema_decay: The decay of the exponential moving average of the weights (exported).
         pos_weight: The weight of the grounding loss L_pos.
         flow_weight: The weight of the flow-matching loss L_flow.
-        label: ``actions`` (the executed, quantised chunk) or ``plan`` (the expert's
-            continuous plan, where the dataset has it).
+        label: ``actions`` (the executed chunk: quantised, or perturbed) or ``plan`` (the
+            clean expert's continuous plan from the same state, where the dataset has it).
         augment: Small crops, rotations and colour jitter on the frames (as openpi).
         cache_features: Compute the frozen backbone's features once per frame before
             training (:mod:`uavtrack.model.features`; needs ``model.freeze_vision`` and no

@@ -146,6 +146,7 @@ class ActionExpert(nn.Module):
         self.position = nn.Parameter(torch.empty(1, CHUNK_LEN, w))
         nn.init.normal_(self.position, std=0.02)
         self.context = nn.Linear(cfg.hidden, w)
+        self.pose_in = nn.Linear(TARGET_POSE_DIM, w) if cfg.pose_to_expert else None
         self.blocks = nn.ModuleList(
             Block(w, cfg.heads, cfg.mlp_ratio, cfg.dropout, cross_width=w)
             for _ in range(cfg.action_layers)
@@ -163,12 +164,24 @@ class ActionExpert(nn.Module):
         return out
 
     def forward(
-        self, x_t: Tensor, t: Tensor, kv: list[tuple[Tensor, Tensor]], bias: Tensor
+        self,
+        x_t: Tensor,
+        t: Tensor,
+        kv: list[tuple[Tensor, Tensor]],
+        bias: Tensor,
+        pose: Tensor | None = None,
     ) -> Tensor:
-        """The velocity ``[B, 25, 4]`` at noisy actions `x_t` and times `t` ``[B]``."""
+        """The velocity ``[B, 25, 4]`` at noisy actions `x_t` and times `t` ``[B]``.
+
+        `pose` is the grounding head's normalised estimate ``[B, 4]``, read with
+        ``model.pose_to_expert`` (and ignored without it).
+        """
         a = self.action_in(x_t)
         te = sincos_time(t, self.width)[:, None, :].expand(-1, CHUNK_LEN, -1)
         h = self.time_out(F.silu(self.time_in(torch.cat([a, te], dim=-1)))) + self.position
+        if self.pose_in is not None:
+            assert pose is not None, "model.pose_to_expert: pass the grounding head's pose"
+            h = h + self.pose_in(pose)[:, None, :]
         for block, cached in zip(self.blocks, kv, strict=True):
             h = block(h, cross_kv=cached, context_bias=bias)
         return self.out(self.norm(h))
@@ -249,15 +262,32 @@ class UavTrackVLA(nn.Module):
             h = block(h, bias)
         return self.fusion_norm(h), bias
 
-    def sample(self, hidden: Tensor, bias: Tensor, noise: Tensor) -> Tensor:
-        """Normalised actions from `noise` by ``euler_steps`` Euler steps from t = 1 to 0."""
+    def expert_pose(self, hidden: Tensor, bias: Tensor) -> Tensor | None:
+        """The pose the expert reads with ``model.pose_to_expert`` (else None).
+
+        The head's estimate, detached: the flow loss does not train the head.
+        """
+        if not self.cfg.pose_to_expert:
+            return None
+        assert self.head is not None
+        return self.head(hidden, bias).detach()
+
+    def sample(
+        self, hidden: Tensor, bias: Tensor, noise: Tensor, pose: Tensor | None = None
+    ) -> Tensor:
+        """Normalised actions from `noise` by ``euler_steps`` Euler steps from t = 1 to 0.
+
+        `pose`: :meth:`expert_pose` (computed here when None and the expert reads it).
+        """
+        if pose is None:
+            pose = self.expert_pose(hidden, bias)
         kv = self.expert.prepare(hidden)
         steps = self.cfg.euler_steps
         dt = -1.0 / steps
         x = noise
         for k in range(steps):
             t = torch.full((noise.shape[0],), 1.0 + k * dt, device=noise.device)
-            x = x + dt * self.expert(x, t, kv, bias)
+            x = x + dt * self.expert(x, t, kv, bias, pose)
         return x
 
     def forward(
@@ -268,12 +298,16 @@ class UavTrackVLA(nn.Module):
         Without the grounding head the pose is zeros (the export then leaves it out).
         """
         hidden, bias = self.encode(self.vision(images), state, ids, mask)
-        actions = self.normalizer.denormalize("actions", self.sample(hidden, bias, noise))
         if self.head is None:
             pose = torch.zeros(images.shape[0], TARGET_POSE_DIM, device=images.device)
+            actions = self.sample(hidden, bias, noise)
         else:
-            pose = self.normalizer.denormalize("target_pose", self.head(hidden, bias))
-        return actions, pose
+            estimate = self.head(hidden, bias)
+            actions = self.sample(
+                hidden, bias, noise, estimate if self.cfg.pose_to_expert else None
+            )
+            pose = self.normalizer.denormalize("target_pose", estimate)
+        return self.normalizer.denormalize("actions", actions), pose
 
     def losses(
         self,
@@ -301,11 +335,13 @@ class UavTrackVLA(nn.Module):
         hidden, bias = self.encode(visual, batch["state"], batch["ids"], batch["mask"])
         target = self.normalizer.normalize("actions", batch["actions"])
         x_t, u = flow_pair(target, noise, t)
-        flow = F.mse_loss(self.expert(x_t, t, self.expert.prepare(hidden), bias), u)
+        estimate = None if self.head is None else self.head(hidden, bias)
+        read = estimate.detach() if estimate is not None and self.cfg.pose_to_expert else None
+        flow = F.mse_loss(self.expert(x_t, t, self.expert.prepare(hidden), bias, read), u)
         out = {"flow": flow}
-        if self.head is not None:
+        if estimate is not None:
             pose = self.normalizer.normalize("target_pose", batch["target_pose"])
-            out["pos"] = F.mse_loss(self.head(hidden, bias), pose)
+            out["pos"] = F.mse_loss(estimate, pose)
             out["loss"] = pos_weight * out["pos"] + flow_weight * flow
         else:
             out["loss"] = flow_weight * flow
