@@ -28,7 +28,7 @@ from uavtrack.model.configuration import load_config
 from uavtrack.model.datasets import ConcatDataset, open_datasets, split
 from uavtrack.model.features import CachedFeatures
 from uavtrack.model.modeling import sample_time
-from uavtrack.model.training import Tokens, _to_tensors
+from uavtrack.model.training import Tokens, to_tensors
 
 Batch = dict[str, torch.Tensor]
 MICRO = 64
@@ -86,7 +86,7 @@ def main() -> int:
         sums = np.zeros(4)
         for start in range(0, n, MICRO):
             part = slice(start, min(n, start + MICRO))
-            b = _to_tensors(val.batch(rows[part]), tokens, config.train.label, None)
+            b = to_tensors(val.batch(rows[part]), tokens, config.train.label, None)
             ablate(b)
             with torch.no_grad():
                 losses = model.losses(b, noise[part], times[part], 2.0, 0.1)

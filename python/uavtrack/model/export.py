@@ -119,6 +119,44 @@ def parity(
 MAX_IR_VERSION = 9  # what onnxruntime 1.17 (pyproject's lowest) loads
 
 
+def export_graph(
+    module: nn.Module,
+    example: tuple[Tensor, ...],
+    input_names: list[str],
+    output_names: list[str],
+    dynamic_shapes: dict[str, dict[int, Any]],
+    opset: int | None = None,
+) -> Any:
+    """`module` exported by torch's dynamo exporter as an ``onnx.ModelProto`` (weights inline).
+
+    The proto declares IR version :data:`MAX_IR_VERSION` at most: torch writes IR 10, and
+    onnxruntime 1.17, the oldest we support, reads up to IR 9, which covers opset 18 and a
+    graph without local functions (the dynamo export inlines them).
+    """
+    import onnx
+
+    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+        # the exporter's notes on merged axis names and on torchvision's absent ops
+        warnings.filterwarnings("ignore", category=UserWarning)
+        logging.getLogger("torch.onnx").setLevel(logging.ERROR)
+        raw = Path(tmp) / "raw.onnx"
+        torch.onnx.export(
+            module,
+            example,
+            str(raw),
+            input_names=input_names,
+            output_names=output_names,
+            dynamic_shapes=dynamic_shapes,
+            opset_version=opset,
+            dynamo=True,
+            external_data=False,
+            verbose=False,
+        )
+        proto = onnx.load(str(raw))
+    proto.ir_version = min(proto.ir_version, MAX_IR_VERSION)
+    return proto
+
+
 def export_model(
     model: UavTrackVLA,
     out: str | Path,
@@ -154,31 +192,20 @@ def export_model(
         "noise": {0: batch},
     }
     outputs = ["actions"] + (["target_pose"] if model.head is not None else [])
-    with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
-        # the exporter's notes on merged axis names and on torchvision's absent ops
-        warnings.filterwarnings("ignore", message=".*axis name", category=UserWarning)
-        logging.getLogger("torch.onnx").setLevel(logging.ERROR)
+    proto = export_graph(
+        ContractModule(model).eval(),
+        example_inputs(2, 13),
+        list(INPUT_NAMES),
+        outputs,
+        dynamic,
+        config.export.opset,
+    )
+    extra = {META_CONFIG: json.dumps(config.to_dict()), META_DATASET: json.dumps(dataset or {})}
+    for key, value in extra.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = key, value
+    with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp) / "raw.onnx"
-        torch.onnx.export(
-            ContractModule(model).eval(),
-            example_inputs(2, 13),
-            str(raw),
-            input_names=list(INPUT_NAMES),
-            output_names=outputs,
-            dynamic_shapes=dynamic,
-            opset_version=config.export.opset,
-            dynamo=True,
-            external_data=False,
-            verbose=False,
-        )
-        proto = onnx.load(str(raw))
-        # torch writes IR 10; onnxruntime 1.17, the oldest we support, reads up to IR 9, which
-        # covers opset 18 and a graph without local functions (the dynamo export inlines them)
-        proto.ir_version = min(proto.ir_version, MAX_IR_VERSION)
-        extra = {META_CONFIG: json.dumps(config.to_dict()), META_DATASET: json.dumps(dataset or {})}
-        for key, value in extra.items():
-            entry = proto.metadata_props.add()
-            entry.key, entry.value = key, value
         onnx.save(proto, str(raw))
         add_metadata(raw, tokenizer_json(config.model.max_tokens), config.name, out=target)
     if not check:

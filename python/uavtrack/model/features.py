@@ -20,9 +20,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import logging
-import tempfile
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -58,25 +55,13 @@ class BackboneSession:
     def __init__(self, encoder: VisualEncoder, threads: int | None = None) -> None:
         import onnxruntime as ort
 
+        from .export import export_graph
+
         module = _PerFrame(copy.deepcopy(encoder).cpu().eval())
         example = torch.zeros((2, 224, 224, 3), dtype=torch.uint8)
         frames = torch.export.Dim("T", min=1, max=4096)
-        with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
-            warnings.filterwarnings("ignore", category=UserWarning)
-            logging.getLogger("torch.onnx").setLevel(logging.ERROR)
-            path = Path(tmp) / "backbone.onnx"
-            torch.onnx.export(
-                module,
-                (example,),
-                str(path),
-                input_names=["frames"],
-                output_names=["features"],
-                dynamic_shapes={"frames": {0: frames}},
-                dynamo=True,
-                external_data=False,
-                verbose=False,
-            )
-            graph = path.read_bytes()
+        proto = export_graph(module, (example,), ["frames"], ["features"], {"frames": {0: frames}})
+        graph = proto.SerializeToString()
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads or torch.get_num_threads()
         options.inter_op_num_threads = 1

@@ -163,7 +163,16 @@ def normalization_stats(dataset: TrainingDataset, config: Config) -> dict:
     return compute_stats({k: np.concatenate(v) for k, v in stacked.items() if v})
 
 
-def _to_tensors(raw: dict[str, Any], tokens: Tokens, label: str, g: torch.Generator | None) -> dict:
+def to_tensors(raw: dict[str, Any], tokens: Tokens, label: str, g: torch.Generator | None) -> dict:
+    """A dataset batch as the tensors :meth:`UavTrackVLA.losses` reads.
+
+    Args:
+        raw: ``dataset.batch(indices)``: frames (or cached ``features``), ``state``,
+            ``instruction``, the `label` column and, where present, ``target_pose``.
+        tokens: The instruction tokenizer.
+        label: ``actions`` or ``plan`` (``train.label``), read as ``actions``.
+        g: Augment the frames with this generator (None: as they are).
+    """
     if "features" in raw:  # train.cache_features: the backbone's, computed once per frame
         visual = {"features": torch.from_numpy(np.ascontiguousarray(raw["features"]))}
     else:
@@ -222,7 +231,7 @@ def train_step(
     sums = {"loss": 0.0, "pos": 0.0, "flow": 0.0}
     for m in range(accum):
         idx = batch_indices(config, len(dataset), online, step, m)
-        batch = _to_tensors(dataset.batch(idx), tokens, t.label, g if t.augment else None)
+        batch = to_tensors(dataset.batch(idx), tokens, t.label, g if t.augment else None)
         noise = torch.randn(t.micro_batch, *batch["actions"].shape[1:], generator=g)
         flow_t = sample_time(t.micro_batch, g)
         dev = t.device
@@ -265,7 +274,7 @@ class Validator:
         n = len(self.indices)
         for start in range(0, n, t.micro_batch):
             part = slice(start, min(n, start + t.micro_batch))
-            raw = _to_tensors(self.val.batch(self.indices[part]), self.tokens, t.label, None)
+            raw = to_tensors(self.val.batch(self.indices[part]), self.tokens, t.label, None)
             batch = {k: v.to(t.device) for k, v in raw.items()}
             out = self.model.losses(
                 batch, self.noise[part], self.t[part], t.pos_weight, t.flow_weight
