@@ -5,8 +5,8 @@
 Fits a ridge regression and a small MLP (scikit-learn, which `[train]` pulls in; 2 x 256,
 on 20,000 rows) from the state, the true target pose P_t, the previous row's P_t and the
 instruction's distance to the normalised chunk, and prints the held-out MSE (the last 15
-episodes) beside the mean predictor's. An upper bound of sorts for a policy that reads the pose off the frames: what
-the true pose buys over the state alone (docs/MODEL.md).
+episodes) beside the mean predictor's. An upper bound of sorts for a policy that reads the
+pose off the frames: what the true pose buys over the state alone (docs/MODEL.md).
 """
 
 from __future__ import annotations
