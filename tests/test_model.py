@@ -318,7 +318,7 @@ def test_pose_to_expert_reads_the_heads_estimate_and_leaves_the_head_to_its_loss
     hidden, bias = m.encode(m.vision(images), state, ids, mask)
     kv = m.expert.prepare(hidden)
     t = sample_time(2)
-    pose = m.expert_pose(hidden, bias)
+    pose = m.expert_pose(m.estimate_pose(hidden, bias))
     assert pose is not None and not pose.requires_grad
     with torch.no_grad():
         v = m.expert(noise, t, kv, bias, pose)
@@ -334,7 +334,7 @@ def test_pose_to_expert_reads_the_heads_estimate_and_leaves_the_head_to_its_loss
     with torch.no_grad():
         actions, _ = m(images, state, ids, mask, noise)
         hidden, bias = m.encode(m.vision(images), state, ids, mask)
-        want = m.sample(hidden, bias, noise, m.expert_pose(hidden, bias))
+        want = m.sample(hidden, bias, noise, m.expert_pose(m.estimate_pose(hidden, bias)))
     assert torch.allclose(actions, m.normalizer.denormalize("actions", want), atol=1e-6)
 
 
@@ -343,7 +343,7 @@ def test_without_pose_to_expert_the_expert_has_no_pose_input():
     assert m.expert.pose_in is None
     images, state, ids, mask, _ = _inputs()
     hidden, bias = m.encode(m.vision(images), state, ids, mask)
-    assert m.expert_pose(hidden, bias) is None
+    assert m.expert_pose(m.estimate_pose(hidden, bias)) is None
 
 
 # ---- flow matching ---------------------------------------------------------------------

@@ -262,15 +262,16 @@ class UavTrackVLA(nn.Module):
             h = block(h, bias)
         return self.fusion_norm(h), bias
 
-    def expert_pose(self, hidden: Tensor, bias: Tensor) -> Tensor | None:
-        """The pose the expert reads with ``model.pose_to_expert`` (else None).
+    def estimate_pose(self, hidden: Tensor, bias: Tensor) -> Tensor | None:
+        """The grounding head's normalised P_t estimate ``[B, 4]`` (None without the head)."""
+        return None if self.head is None else self.head(hidden, bias)
 
-        The head's estimate, detached: the flow loss does not train the head.
+    def expert_pose(self, estimate: Tensor | None) -> Tensor | None:
+        """What the action expert reads of the head's `estimate` (None without the switch).
+
+        With ``model.pose_to_expert``, the estimate detached: the flow loss does not train it.
         """
-        if not self.cfg.pose_to_expert:
-            return None
-        assert self.head is not None
-        return self.head(hidden, bias).detach()
+        return estimate.detach() if self.cfg.pose_to_expert and estimate is not None else None
 
     def sample(
         self, hidden: Tensor, bias: Tensor, noise: Tensor, pose: Tensor | None = None
@@ -279,8 +280,8 @@ class UavTrackVLA(nn.Module):
 
         `pose`: :meth:`expert_pose` (computed here when None and the expert reads it).
         """
-        if pose is None:
-            pose = self.expert_pose(hidden, bias)
+        if pose is None and self.cfg.pose_to_expert:
+            pose = self.expert_pose(self.estimate_pose(hidden, bias))
         kv = self.expert.prepare(hidden)
         steps = self.cfg.euler_steps
         dt = -1.0 / steps
@@ -298,14 +299,11 @@ class UavTrackVLA(nn.Module):
         Without the grounding head the pose is zeros (the export then leaves it out).
         """
         hidden, bias = self.encode(self.vision(images), state, ids, mask)
-        if self.head is None:
+        estimate = self.estimate_pose(hidden, bias)
+        actions = self.sample(hidden, bias, noise, self.expert_pose(estimate))
+        if estimate is None:
             pose = torch.zeros(images.shape[0], TARGET_POSE_DIM, device=images.device)
-            actions = self.sample(hidden, bias, noise)
         else:
-            estimate = self.head(hidden, bias)
-            actions = self.sample(
-                hidden, bias, noise, estimate if self.cfg.pose_to_expert else None
-            )
             pose = self.normalizer.denormalize("target_pose", estimate)
         return self.normalizer.denormalize("actions", actions), pose
 
@@ -335,8 +333,8 @@ class UavTrackVLA(nn.Module):
         hidden, bias = self.encode(visual, batch["state"], batch["ids"], batch["mask"])
         target = self.normalizer.normalize("actions", batch["actions"])
         x_t, u = flow_pair(target, noise, t)
-        estimate = None if self.head is None else self.head(hidden, bias)
-        read = estimate.detach() if estimate is not None and self.cfg.pose_to_expert else None
+        estimate = self.estimate_pose(hidden, bias)
+        read = self.expert_pose(estimate)
         flow = F.mse_loss(self.expert(x_t, t, self.expert.prepare(hidden), bias, read), u)
         out = {"flow": flow}
         if estimate is not None:
