@@ -10,8 +10,9 @@ docs/DATASETS.md): H.264 ``veryfast`` at CRF 23 with a keyframe every 2 frames (
 so that a 4-frame history decodes from at most one keyframe back, and without x264's
 macroblock-tree rate control: with this GOP it reads uninitialised memory, so the same frames
 gave other bytes now and then (the same pixels once decoded); ``MALLOC_PERTURB_=1`` changed
-every episode's bytes with it on and none with it off (tests/test_collect.py). Off, a video is
-about 6% larger and 0.3 dB better.
+every episode's bytes with it on and none with it off (tests/test_collect.py). Off, the
+videos are about 17% larger (2.8 against 2.4 KiB a frame) with a mean pixel error of 1.51
+against 1.57 (BENCHMARKS.md, "Dataset collection").
 """
 
 from __future__ import annotations
