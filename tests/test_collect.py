@@ -561,6 +561,21 @@ def test_the_mix_meets_the_ratio_on_every_prefix() -> None:
     assert {episode_source(k, parse_mix("expert=1")) for k in range(50)} == {"expert"}
 
 
+def test_a_mix_with_wander_meets_every_share_and_leaves_the_old_mixes_alone() -> None:
+    # Collections from before `wander` keep their identity (a resume compares the mix).
+    assert "wander" not in DEFAULT_MIX and "wander" not in parse_mix("expert=1")
+    mix = parse_mix("expert=0.1,wander=0.6,perturbed=0.3")
+    counts = dict.fromkeys(mix, 0)
+    for k in range(1000):
+        counts[episode_source(k, mix)] += 1
+        for source, share in mix.items():
+            assert abs(counts[source] - (k + 1) * share) < 2, (k, counts)
+    assert counts == {"expert": 100, "perturbed": 300, "wander": 600}
+    assert {episode_source(k, parse_mix("wander=1")) for k in range(50)} == {"wander"}
+    with pytest.raises(InvalidParameterError, match="wander"):
+        parse_mix("expert=0.5,wandering=0.5")
+
+
 def test_collected_specs_are_no_suite_episode_and_use_seen_prompts_only() -> None:
     config = make_config(episodes=1, towns="all", allow_unseen=True)
     planned = plan_episodes(config, 0, 150)

@@ -32,6 +32,33 @@ def test_reset_step_contract(vehicle_spec):
         assert key in info
 
 
+def _target_x_in_view(mode: str, seeds: range, steps: int) -> tuple[np.ndarray, float]:
+    """The target's box centre across the policy's 224-px frame under an expert mode, and
+    the share of steps tracked."""
+    xs, tracked = [], []
+    for seed in seeds:
+        env = uavtrack.TrackingEnv(towns=["Town05", "Town02"], images=False)
+        _, info = env.reset(seed=seed)
+        for _ in range(steps):
+            _, reward, terminated, truncated, info = env.step(env.expert_action(mode))
+            tracked.append(reward)
+            if info["bbox_policy"] is not None:
+                xs.append(0.5 * (info["bbox_policy"][0] + info["bbox_policy"][2]))
+            if terminated or truncated:
+                break
+    return np.array(xs), float(np.mean(tracked))
+
+
+def test_the_wandering_expert_shows_the_target_off_centre():
+    # What the mode is for: the perturbed expert keeps the target near the image centre, so
+    # its collection teaches nothing of turning toward a target that drifted.
+    perturbed, _ = _target_x_in_view("perturbed", range(4), 150)
+    wander, tracked = _target_x_in_view("wander", range(4), 150)
+    assert wander.std() > 3 * perturbed.std(), (wander.std(), perturbed.std())
+    assert np.mean(np.abs(wander - 112) > 30) > 0.15
+    assert tracked > 0.8, "the drift keeps the target in the tracking window mostly"
+
+
 def test_same_seed_same_episode():
     a, b = uavtrack.TrackingEnv(towns=["Town06"]), uavtrack.TrackingEnv(towns=["Town06"])
     oa, _ = a.reset(seed=9)

@@ -395,7 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policies",
         default=["expert", "hover"],
         type=lambda s: _split(s, BUILTIN_POLICIES, "policies"),
-        help="comma list of expert, perturbed, hover",
+        help="comma list of expert, perturbed, wander, hover",
     )
     r.add_argument(
         "--targets", default=list(TARGET_TYPES), type=lambda s: _split(s, TARGET_TYPES, "targets")
@@ -430,7 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "policy",
         help="an .onnx file (policy contract v1), vla (the bundled reference model), or a "
-        "built-in: expert, hover, perturbed",
+        "built-in: expert, hover, perturbed, wander",
     )
     e.add_argument("--suite", default="seen", choices=SUITES)
     e.add_argument("--towns", help="override the suite's towns: a comma list, seen or unseen")

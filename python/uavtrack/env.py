@@ -224,7 +224,7 @@ class TrackingEnv(gym.Env):
         return self.world.render(native, self.antialias)
 
     def expert_action(self, mode: str = "expert") -> np.ndarray:
-        """The privileged expert's chunk (``"expert"`` or ``"perturbed"``)."""
+        """The privileged expert's chunk (``"expert"``, ``"perturbed"`` or ``"wander"``)."""
         return self.world.expert_action(mode)
 
     def result(self) -> dict[str, Any]:

@@ -356,7 +356,7 @@ def evaluate(
 
     Args:
         policy: An ``.onnx`` path (contract v1), a built-in name (``"expert"``, ``"hover"``,
-            ``"perturbed"``) or a loaded policy.
+            ``"perturbed"``, ``"wander"``) or a loaded policy.
         suite: ``"seen"``, ``"unseen"`` or ``"zero-shot"``.
         towns: Override the suite's towns.
         targets: Keep only these target types.

@@ -78,7 +78,7 @@ class PolicyBatch:
             ``inputs.images``.
         noise: float32 ``[B, 25, 4]``; None unless ``inputs.noise``.
         expert: ``expert(mode)`` gives the privileged expert's chunks ``[B, 25, 4]`` for
-            ``"expert"`` or ``"perturbed"``; None unless ``inputs.privileged``.
+            ``"expert"``, ``"perturbed"`` or ``"wander"``; None unless ``inputs.privileged``.
     """
 
     state: np.ndarray

@@ -10,7 +10,7 @@ from .checks import THREADS_MAX, check_int
 from .errors import InvalidParameterError
 from .specs import Spec, spec_to_json
 
-BUILTIN_POLICIES: tuple[str, ...] = ("expert", "perturbed", "hover")
+BUILTIN_POLICIES: tuple[str, ...] = ("expert", "perturbed", "wander", "hover")
 
 
 def run_builtin(
@@ -20,8 +20,9 @@ def run_builtin(
 
     Args:
         specs: Episode specs (dicts or JSON).
-        policy: ``"expert"`` (privileged, clean), ``"perturbed"`` (the data-collection mode)
-            or ``"hover"`` (zero actions).
+        policy: ``"expert"`` (privileged, clean), ``"perturbed"`` (the data-collection mode),
+            ``"wander"`` (ours: the expert holding a drifting offset) or ``"hover"`` (zero
+            actions).
         threads: Worker threads; 0 uses all cores. Results do not depend on it.
 
     Returns:

@@ -5,7 +5,9 @@
 //! `Expert` mode quantises each tick's step to multiples of the human demonstrations' step
 //! sizes (error feedback keeps the sum on track); `Perturbed` mode adds continuous noise with
 //! a regression of coefficient 0.6 toward the anchor, and the APF suspends the noise near
-//! obstacles.
+//! obstacles. `Wander` mode (ours, not the paper's) holds a slowly drifting offset from the
+//! anchor and from facing the target, so that a collection shows the target off centre, from
+//! the side and too near or too far, each state labelled by the clean expert's plan.
 
 use crate::actors::{Actor, TargetType};
 use crate::episode::EpisodeSpec;
@@ -28,6 +30,7 @@ use serde::{Deserialize, Serialize};
 pub enum ExpertMode {
     Expert,
     Perturbed,
+    Wander,
 }
 
 /// Distance beyond the margin over which the repulsion fades in (metres).
@@ -35,6 +38,11 @@ const APF_INFLUENCE: f32 = 1.5;
 /// Look-ahead (s) at which moving actors are also checked.
 const ACTOR_LOOKAHEAD: f32 = 0.6;
 const TRACKING_GAIN: f32 = 0.5;
+/// [`ExpertMode::Wander`]: time constant of the drift, in observation steps (2 s).
+const WANDER_STEPS: f32 = 10.0;
+/// [`ExpertMode::Wander`]: stationary spread of the yaw drift (26 deg; the camera sees 67.5
+/// deg either side).
+const WANDER_YAW_RAD: f32 = 0.45;
 
 /// Per-tick step sizes of the human demonstrations.
 fn quantum(target: TargetType) -> [f32; 3] {
@@ -56,10 +64,11 @@ impl std::str::FromStr for ExpertMode {
         match s {
             "expert" => Ok(Self::Expert),
             "perturbed" => Ok(Self::Perturbed),
+            "wander" => Ok(Self::Wander),
             _ => Err(crate::error::invalid(
                 "mode",
                 format!("{s:?}"),
-                "\"expert\" or \"perturbed\"",
+                "\"expert\", \"perturbed\" or \"wander\"",
             )),
         }
     }
@@ -74,6 +83,9 @@ pub struct Expert {
     /// Error-feedback residual of the quantiser (x, y, z, yaw).
     residual: [f32; 4],
     noise: [f32; 4],
+    /// [`ExpertMode::Wander`]'s drift: metres from the anchor (x, y, z in the target heading
+    /// frame) and radians from facing the target.
+    wander: [f32; 4],
     rng: Rng,
 }
 
@@ -96,6 +108,7 @@ impl Expert {
             shift: Vec3::ZERO,
             residual: [0.0; 4],
             noise: [0.0; 4],
+            wander: [0.0; 4],
             rng: Rng::stream(seed, "expert"),
         }
     }
@@ -183,7 +196,13 @@ impl Expert {
         let q = quantum(spec.target_type);
         let mut chunk = [[0.0f32; 4]; CHUNK_LEN];
         let mut p = *uav;
-        let base = held_offset(spec, t.half);
+        let mut base = held_offset(spec, t.half);
+        let mut yaw_offset = 0.0;
+        if mode == ExpertMode::Wander {
+            self.drift(base);
+            base += Vec3::new(self.wander[0], self.wander[1], self.wander[2]);
+            yaw_offset = self.wander[3];
+        }
         let floor = spec.protocol.window(spec.target_type, spec.distance).0;
         let mut prev_anchor =
             self.anchor(town, t.pose.position(), base, limits.min_altitude, floor);
@@ -193,7 +212,7 @@ impl Expert {
             let centre = t.pose.position() + t.velocity * time;
             let anchor = self.anchor(town, centre, base, limits.min_altitude, floor);
             let regression = match mode {
-                ExpertMode::Expert => TRACKING_GAIN,
+                ExpertMode::Expert | ExpertMode::Wander => TRACKING_GAIN,
                 ExpertMode::Perturbed => REGRESSION,
             };
             let mut step = (anchor - prev_anchor) + (prev_anchor - p.position()) * regression;
@@ -213,8 +232,8 @@ impl Expert {
             step += repulsion + Vec3::new(noise[0], noise[1], noise[2]);
             let next = p.position() + step;
             let face = (centre.y - next.y).atan2(centre.x - next.x);
-            let mut d =
-                limits.clamp_step([step.x, step.y, step.z, wrap_angle(face - p.yaw) + noise[3]]);
+            let turn = wrap_angle(face + yaw_offset - p.yaw) + noise[3];
+            let mut d = limits.clamp_step([step.x, step.y, step.z, turn]);
             if mode == ExpertMode::Expert && quantised {
                 d = quantise(d, &mut residual, q, limits);
             }
@@ -240,6 +259,24 @@ impl Expert {
             }
         }
         chunk
+    }
+
+    /// One observation step of [`ExpertMode::Wander`]'s drift: an AR(1) process per axis with
+    /// a time constant of [`WANDER_STEPS`] steps and a stationary spread that grows with the
+    /// held offset `base` (a car followed from 8 m drifts further than a pedestrian at 2 m).
+    fn drift(&mut self, base: Vec3) {
+        let a = (-1.0 / WANDER_STEPS).exp();
+        let innovation = (1.0 - a * a).sqrt();
+        let horizontal = 0.35 * (base.x * base.x + base.y * base.y).sqrt() + 0.5;
+        let sigma = [
+            horizontal,
+            horizontal,
+            0.25 * base.z.abs() + 0.3,
+            WANDER_YAW_RAD,
+        ];
+        for (w, s) in self.wander.iter_mut().zip(sigma) {
+            *w = a * *w + innovation * s * self.rng.normal();
+        }
     }
 
     /// The anchor for a target centre: the held offset plus the viewpoint shift in the smoothed

@@ -242,6 +242,7 @@ mod tests {
         for (mode, policy) in [
             (ExpertMode::Expert, BuiltinPolicy::Expert),
             (ExpertMode::Perturbed, BuiltinPolicy::Perturbed),
+            (ExpertMode::Wander, BuiltinPolicy::Wander),
         ] {
             let rec = record_episode(&spec, mode, &config, false).unwrap();
             let n = rec.steps();

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 pub enum BuiltinPolicy {
     Expert,
     Perturbed,
+    Wander,
     Hover,
 }
 
@@ -23,11 +24,12 @@ impl BuiltinPolicy {
         match name {
             "expert" => Ok(Self::Expert),
             "perturbed" => Ok(Self::Perturbed),
+            "wander" => Ok(Self::Wander),
             "hover" => Ok(Self::Hover),
             _ => Err(invalid(
                 "policy",
                 format!("{name:?}"),
-                "one of \"expert\", \"perturbed\", \"hover\"",
+                "one of \"expert\", \"perturbed\", \"wander\", \"hover\"",
             )),
         }
     }
@@ -36,6 +38,7 @@ impl BuiltinPolicy {
         match self {
             Self::Expert => world.expert_chunk(ExpertMode::Expert),
             Self::Perturbed => world.expert_chunk(ExpertMode::Perturbed),
+            Self::Wander => world.expert_chunk(ExpertMode::Wander),
             Self::Hover => [[0.0; 4]; CHUNK_LEN],
         }
     }

@@ -91,7 +91,14 @@ def parse_mix(mix: str | Mapping[str, float]) -> dict[str, float]:
             f"invalid mix {mix!r}; expected source=fraction pairs of {', '.join(SOURCES)} "
             "summing to 1, e.g. expert=0.22,perturbed=0.78"
         )
-    return {s: float(items.get(s, 0.0)) for s in SOURCES}
+    # `wander` only where asked for: the mix is part of a collection's identity, and those
+    # collected before it existed must still resume.
+    return {s: float(items.get(s, 0.0)) for s in SOURCES if s != "wander" or items.get(s)}
+
+
+def _takes_turn(k: int, p: Fraction) -> bool:
+    """Whether item `k` of a sequence is one of the share `p` spread evenly over it."""
+    return ((k + 1) * p).__floor__() > (k * p).__floor__()
 
 
 def episode_source(k: int, mix: Mapping[str, float]) -> str:
@@ -99,10 +106,16 @@ def episode_source(k: int, mix: Mapping[str, float]) -> str:
 
     ``expert`` iff ``floor((k + 1) p) > floor(k p)`` for the expert fraction ``p`` (read as a
     fraction, denominator <= 10**6), so that every prefix of the collection meets the ratio to
-    within one episode.
+    within one episode. The other episodes are ``wander`` by the same rule, with its share of
+    them, and otherwise ``perturbed``.
     """
     p = Fraction(mix["expert"]).limit_denominator(10**6)
-    return "expert" if ((k + 1) * p).__floor__() > (k * p).__floor__() else "perturbed"
+    if _takes_turn(k, p):
+        return "expert"
+    wander = Fraction(mix.get("wander", 0.0)).limit_denominator(10**6)
+    rest = 1 - p
+    j = k - ((k + 1) * p).__floor__()  # this episode's index among the non-expert ones
+    return "wander" if rest and _takes_turn(j, wander / rest) else "perturbed"
 
 
 @dataclass(frozen=True)

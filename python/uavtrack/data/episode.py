@@ -29,7 +29,9 @@ from .. import _core
 from ..errors import InternalError
 from ..protocol import TICKS_PER_STEP
 
-SOURCES: tuple[str, ...] = ("expert", "perturbed")
+# The paper's two (the quantised expert and its perturbed twin) and ours, `wander`: the clean
+# expert holding a slowly drifting offset from its viewpoint and from facing the target.
+SOURCES: tuple[str, ...] = ("expert", "perturbed", "wander")
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,8 @@ class RecordedEpisode:
         episode_index: The episode's number in the collection (0-based, contiguous).
         frame_offset: The global index of its first row (the frames of all earlier episodes).
         key: The collection slot (``collect/Town05/vehicle/close/0003``).
-        source: ``"expert"`` (quantised to the human step sizes) or ``"perturbed"``.
+        source: ``"expert"`` (quantised to the human step sizes), ``"perturbed"`` or
+            ``"wander"``.
         spec: The episode spec; replaying it with `source` gives these rows bit for bit.
         result: The core's episode result (success, termination, steps, measures...).
         frames: uint8 [T, 224, 224, 3], the current policy frame, letterboxed as the harness
@@ -140,7 +143,7 @@ def record_episodes(
 
     Args:
         specs: Episode specs.
-        sources: ``"expert"`` or ``"perturbed"`` per spec.
+        sources: One of :data:`SOURCES` per spec.
         threads: Worker threads of the core's pool (0 = all cores).
         native: Also render each row's view at 800x600 (``native_frames``).
 
