@@ -253,6 +253,30 @@ def test_positional_embedding_starts_at_zero():
     assert float(m.vision.pos_embedding.detach().abs().max()) == 0.0
 
 
+def _pose_from_features(m, features, state, ids, mask):
+    with torch.no_grad():
+        hidden, bias = m.encode(m.vision.tokens(features), state, ids, mask)
+        return m.estimate_pose(hidden, bias)
+
+
+@pytest.mark.parametrize("frame_positions", [False, True])
+def test_frame_positions_tell_where_in_the_frame_a_token_is(frame_positions):
+    # A CNN's tokens carry no place of their own: with the positional embedding at its zero
+    # start the model cannot tell a target at the left of the current frame from one at the
+    # right. `model.frame_positions` gives each token its place in the grid.
+    m = UavTrackVLA(replace(TINY, frame_positions=frame_positions)).eval()
+    n = m.vision.tokens_per_frame
+    _, state, ids, mask, _ = _inputs()
+    g = torch.Generator().manual_seed(1)
+    features = torch.randn(2, 4, n, m.vision.proj.in_features, generator=g)
+    moved = features.clone()
+    moved[:, 3] = features[:, 3].roll(1, dims=1)  # the current frame's tokens, one place on
+    a = _pose_from_features(m, features, state, ids, mask)
+    b = _pose_from_features(m, moved, state, ids, mask)
+    assert torch.allclose(a, b, atol=1e-5) != frame_positions
+    assert "vision.frame_position" not in m.state_dict(), "a constant, not in checkpoints"
+
+
 def test_grounding_head_init():
     torch.manual_seed(0)
     head = GroundingHead(512, 4).requires_grad_(False)

@@ -140,11 +140,12 @@ def test_ablation_export_keeps_the_contract_inputs(tmp_path):
     assert len(session.get_inputs()) == 5
 
 
-def test_a_pose_reading_expert_exports_within_parity(tmp_path):
+def test_the_options_beyond_the_paper_export_within_parity(tmp_path):
     import onnxruntime as ort
 
     torch.set_num_threads(1)
-    cfg = replace(TINY, pose_to_expert=True)
+    # A pose-reading expert, and the frame grid's position code (a constant in the graph).
+    cfg = replace(TINY, pose_to_expert=True, frame_positions=True)
     model = _model(cfg)
     path = tmp_path / "pose.onnx"
     result = export_model(model, path, Config(name="pose", model=cfg))

@@ -65,6 +65,10 @@ class ModelConfig:
         temporal_compression: Compress each history frame's N tokens to N / ratio (off: all
             four frames keep N tokens, the ``w/o temporal compression`` ablation).
         compression_ratio: N -> ceil(N / ratio) tokens per history frame (the paper's 4).
+        frame_positions: Add a fixed 2-D sinusoidal code of each token's place in its frame's
+            grid before the compression (not in the paper, whose ViT's tokens carry their
+            positions; a CNN's do not, and the zero-initialised embedding alone was still
+            at 0.003 after 1,000 steps, docs/MODEL.md).
         aux_head: The spatial-aware auxiliary grounding head and its loss (off: ``w/o Aux
             Head``; the export then has no ``target_pose`` output).
         pose_to_expert: The action expert also reads the grounding head's pose estimate,
@@ -93,6 +97,7 @@ class ModelConfig:
     max_tokens: int = 32
     temporal_compression: bool = True
     compression_ratio: int = 4
+    frame_positions: bool = False
     aux_head: bool = True
     pose_to_expert: bool = False
     hidden: int = 256

@@ -119,3 +119,23 @@ def sincos_time(t: Tensor, dim: int, min_period: float = 4e-3, max_period: float
     period = min_period * (max_period / min_period) ** fraction
     angle = t.to(torch.float32)[:, None] * (2 * math.pi / period)[None, :]
     return torch.cat([torch.sin(angle), torch.cos(angle)], dim=-1)
+
+
+def sincos_grid(side: int, dim: int) -> Tensor:
+    """A fixed 2-D sinusoidal position code of a ``side x side`` token grid ``[side^2, dim]``.
+
+    Rows follow the grid in row-major order (as ``flatten`` of a ``[C, H, W]`` map); a
+    quarter of the channels each are sin and cos of the column and of the row, with periods
+    spaced geometrically from 3 to ``4 * side`` tokens so that every channel tells the
+    positions of a small grid apart.
+    """
+    if dim % 4:
+        raise ValueError(f"grid position width {dim} is not a multiple of 4")
+    fraction = torch.linspace(0.0, 1.0, dim // 4, dtype=torch.float32)
+    period = 3.0 * (4.0 * side / 3.0) ** fraction
+    index = torch.arange(side, dtype=torch.float32)
+    angle = index[:, None] * (2 * math.pi / period)[None, :]  # [side, dim / 4]
+    one_axis = torch.cat([torch.sin(angle), torch.cos(angle)], dim=-1)  # [side, dim / 2]
+    rows = one_axis[:, None, :].expand(side, side, dim // 2)
+    columns = one_axis[None, :, :].expand(side, side, dim // 2)
+    return torch.cat([columns, rows], dim=-1).reshape(side * side, dim)

@@ -31,7 +31,7 @@ from torch import Tensor, nn
 
 from ..protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, STATE_DIM, TARGET_POSE_DIM
 from .configuration import POLICY_FRAME, ModelConfig
-from .layers import Attention, Block, Mlp, key_bias, sincos_time
+from .layers import Attention, Block, Mlp, key_bias, sincos_grid, sincos_time
 from .normalization import Normalizer
 from .text import WIDTH as TEXT_WIDTH
 from .text import StaticText, build_text_encoder
@@ -51,6 +51,8 @@ def resize_frames(x: Tensor, size: int) -> Tensor:
 
 class VisualEncoder(nn.Module):
     """Four frames to visual tokens ``[B, T_v, D]``: 3 compressed history frames, then t."""
+
+    frame_position: Tensor | None
 
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
@@ -72,6 +74,9 @@ class VisualEncoder(nn.Module):
             self.compress = nn.Linear(n, self.history_tokens, bias=False)
         self.num_tokens = n + (HISTORY_FRAMES - 1) * self.history_tokens
         self.proj = nn.Linear(channels, cfg.hidden)
+        # A constant, not a weight: left out of the checkpoints (which load either way).
+        code = sincos_grid(side, cfg.hidden) if cfg.frame_positions else None
+        self.register_buffer("frame_position", code, persistent=False)
         self.pos_embedding = nn.Parameter(torch.zeros(1, self.num_tokens, cfg.hidden))
         if cfg.freeze_vision:
             self.backbone.requires_grad_(False)
@@ -102,6 +107,8 @@ class VisualEncoder(nn.Module):
     def tokens(self, features: Tensor) -> Tensor:
         """Backbone features ``[B, 4, N, C]`` to tokens ``[B, T_v, D]`` (history first)."""
         f = self.proj(features.to(self.proj.weight.dtype))  # [B, 4, N, D]
+        if self.frame_position is not None:
+            f = f + self.frame_position
         history = f[:, : HISTORY_FRAMES - 1]
         if self.compress is not None:
             history = self.compress(history.transpose(2, 3)).transpose(2, 3)
