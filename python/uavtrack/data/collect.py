@@ -112,10 +112,10 @@ def episode_source(k: int, mix: Mapping[str, float]) -> str:
     p = Fraction(mix["expert"]).limit_denominator(10**6)
     if _takes_turn(k, p):
         return "expert"
+    # Reached only with p < 1 (at p = 1 every episode takes the expert's turn).
     wander = Fraction(mix.get("wander", 0.0)).limit_denominator(10**6)
-    rest = 1 - p
     j = k - ((k + 1) * p).__floor__()  # this episode's index among the non-expert ones
-    return "wander" if rest and _takes_turn(j, wander / rest) else "perturbed"
+    return "wander" if _takes_turn(j, wander / (1 - p)) else "perturbed"
 
 
 @dataclass(frozen=True)
