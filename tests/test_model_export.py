@@ -166,3 +166,79 @@ def test_torch_policy_runs_in_the_harness_like_its_export(exported, tmp_path):
     assert [e["steps"] for e in eager.episodes] == [e["steps"] for e in onnx.episodes]
     a, b = eager.episodes[0]["target_pose_mae"], onnx.episodes[0]["target_pose_mae"]
     assert a == pytest.approx(b, abs=1e-3)
+
+
+def _attention_batch(texts):
+    g = np.random.default_rng(1)
+    n = len(texts)
+    return uavtrack.PolicyBatch(
+        state=g.normal(size=(n, 4)).astype(np.float32), instructions=texts,
+        keys=tuple("ab"[:n]), steps=np.zeros(n, np.int64),
+        images=g.integers(0, 256, (n, 4, 224, 224, 3), dtype=np.uint8),
+        noise=g.normal(size=(n, 25, 4)).astype(np.float32),
+    )  # fmt: skip
+
+
+def test_the_exports_fusion_attention_is_the_torch_models(exported):
+    from uavtrack.model.attention import FusionAttention
+
+    model, path, _ = exported
+    probe = FusionAttention(path)
+    texts = ("Track the red car at a long distance.", "Follow the pedestrian.")
+    batch = _attention_batch(texts)
+    actions, _, layers, mask = probe.attention(batch)
+    assert len(layers) == TINY.fusion_layers
+    want_actions, _ = uavtrack.OnnxPolicy(path).run(batch)
+    assert np.array_equal(actions, want_actions)  # the probe's graph is the policy's
+    inputs = []  # each fusion block's input and bias, recomputed in torch
+    hooks = [b.register_forward_pre_hook(lambda _m, a: inputs.append(a)) for b in model.fusion]
+    ids, tmask = (torch.from_numpy(a) for a in policy_tokens(probe, texts))
+    with torch.no_grad():
+        model(*(torch.from_numpy(a) for a in (batch.images, batch.state)), ids, tmask,
+              torch.from_numpy(batch.noise))  # fmt: skip
+        for h in hooks:
+            h.remove()
+        block, (x, bias) = model.fusion[0], inputs[0]
+        h = block.norm1(x)
+        q = block.attn.q(h).view(2, -1, TINY.heads, TINY.hidden // TINY.heads).transpose(1, 2)
+        k, _ = block.attn.project_kv(h)
+        want = torch.softmax(q @ k.transpose(-1, -2) / (q.shape[-1] ** 0.5) + bias, dim=-1)
+    assert np.abs(layers[0] - want.numpy()).max() < 1e-5
+    assert np.array_equal(mask, tmask.numpy())
+
+
+def test_the_language_map_covers_the_current_frame(exported):
+    from uavtrack.model.attention import FusionAttention, frame_tokens, overlay
+
+    _, path, _ = exported
+    probe = FusionAttention(path)
+    batch = _attention_batch(("Track the bus.", "Follow the adult male pedestrian closely."))
+    grid, share = probe.language_to_frame(batch)
+    side = TINY.image_size // 16  # the stride-16 stage's grid
+    assert grid.shape == (2, side, side) and (grid >= 0).all()
+    _, _, layers, mask = probe.attention(batch)
+    visual = layers[0].shape[-1] - mask.shape[1] - 1
+    # the padded instruction's rows stay out: the share is that of its real tokens only
+    words = layers[0][1, :, visual : visual + int(mask[1].sum())].mean(0)
+    want = words[:, visual - side * side : visual].sum(-1).mean()
+    assert share[1] == pytest.approx(want, rel=1e-5)
+    assert 0 < share.min() and share.max() < 1
+    assert overlay(batch.images[0, -1], grid[0]).size == (224, 224)
+    assert frame_tokens(88, True, 4) == 49 and frame_tokens(196, False, 4) == 49
+    with pytest.raises(ValueError, match="no square grid"):
+        frame_tokens(90, True, 4)
+
+
+def test_attention_needs_an_export_that_reads_the_instruction(tmp_path):
+    from uavtrack.errors import PolicyContractError
+    from uavtrack.model.attention import FusionAttention
+    from uavtrack.testing import constant_policy
+
+    torch.set_num_threads(1)
+    cfg = replace(TINY, language=False)
+    path = tmp_path / "no-language.onnx"
+    export_model(_model(cfg), path, Config(name="no-language", model=cfg))
+    with pytest.raises(PolicyContractError, match="reads no instruction"):
+        FusionAttention(path)
+    with pytest.raises(PolicyContractError, match="not written by uavtrack export"):
+        FusionAttention(constant_policy(tmp_path / "stub.onnx"))
