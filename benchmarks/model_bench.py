@@ -189,6 +189,87 @@ def train_section(threads: int, iters: int) -> str:
     ])  # fmt: skip
 
 
+def _ort_times(sessions: dict[str, Any], feed: dict, iters: int, rounds: int) -> dict:
+    """Batch-1 ``session.run`` seconds per session, in alternating blocks of `iters` calls."""
+    times: dict[str, list[float]] = {k: [] for k in sessions}
+    for _ in range(rounds):
+        for key, session in sessions.items():
+            for i in range(iters + 5):
+                t0 = time.perf_counter()
+                session.run(None, feed)
+                if i >= 5:
+                    times[key].append(time.perf_counter() - t0)
+    return times
+
+
+def efficiency_section(threads: int, iters: int, rounds: int) -> str:
+    """The temporal compression's efficiency table (issue 13) for BENCHMARKS.md.
+
+    The reference model (configs/vla.toml) against its variant without temporal compression
+    (configs/ablation-no-temporal-compression.toml), both exported and timed at batch 1 in
+    onnxruntime in alternating blocks, beside the paper's -33.4% (UAV-Track VLA's 0.0571 s
+    against pi0.5's 0.0857 s).
+    """
+    import onnxruntime as ort
+    import torch
+
+    from uavtrack.model import load_config
+    from uavtrack.model.export import export_model
+    from uavtrack.model.modeling import UavTrackVLA
+    from uavtrack.paper import LATENCY_S
+
+    configs = Path(__file__).resolve().parent.parent / "configs"
+    names = {"with compression (vla.toml)": "vla.toml",
+             "without (ablation-no-temporal-compression.toml)":
+             "ablation-no-temporal-compression.toml"}  # fmt: skip
+    sessions, tokens = {}, {}
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    feed: dict[str, np.ndarray] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, file in names.items():
+            config = load_config(configs / file)
+            torch.manual_seed(0)
+            model = UavTrackVLA(config.model).eval()
+            path = Path(tmp) / file.replace(".toml", ".onnx")
+            export_model(model, path, config)
+            sessions[label] = ort.InferenceSession(str(path), options,
+                                                   providers=["CPUExecutionProvider"])  # fmt: skip
+            tokens[label] = model.num_visual_tokens
+            if not feed:
+                ids, mask = (
+                    a[None] for a in __import__("uavtrack").OnnxPolicy(path).tokenize(PROMPT)
+                )
+                g = np.random.default_rng(0)
+                feed = {"images": g.integers(0, 256, (1, 4, 224, 224, 3), dtype=np.uint8),
+                        "state": g.normal(size=(1, 4)).astype(np.float32),
+                        "instruction_ids": ids, "instruction_mask": mask,
+                        "noise": g.normal(size=(1, 25, 4)).astype(np.float32)}  # fmt: skip
+        times = _ort_times(sessions, feed, iters, rounds)
+    stats = {k: {"mean": 1e3 * float(np.mean(v))} | _quantiles(v) for k, v in times.items()}
+    full, plain = (stats[k] for k in names)
+    change = {q: 100 * (full[q] - plain[q]) / plain[q] for q in ("mean", "p50", "p99")}
+    paper = 100 * (LATENCY_S["UAV-Track VLA"] - LATENCY_S["pi0.5"]) / LATENCY_S["pi0.5"]
+    rows = [f"| {label} | {tokens[label]} | {s['mean']:.2f} | {s['p50']:.2f} | {s['p99']:.2f} |"
+            for label, s in stats.items()]  # fmt: skip
+    return "\n".join([
+        "## Temporal compression: efficiency "
+        "(`python benchmarks/model_bench.py --part efficiency`)",
+        "",
+        f"Measured {date.today().isoformat()} on this 2-core machine, one run: batch-1 "
+        f"`session.run` of the reference model's export with and without temporal compression "
+        f"(untrained heads: latency does not depend on the weights), onnxruntime "
+        f"{ort.__version__} with {threads} intra-op threads, {rounds} rounds of {iters} calls "
+        "each after 5 warm-up calls, alternating.",
+        "",
+        "| model | visual tokens | mean (ms) | p50 | p99 |",
+        "|---|---:|---:|---:|---:|",
+        *rows,
+        f"| change | | {change['mean']:+.1f}% | {change['p50']:+.1f}% | {change['p99']:+.1f}% |",
+        f"| the paper (UAV-Track VLA against pi0.5) | 448 (pi0.5: not given) | {paper:+.1f}% | | |",
+    ])  # fmt: skip
+
+
 def main() -> int:
     """Runs the benchmark and rewrites the model sections of BENCHMARKS.md."""
     p = argparse.ArgumentParser(description=__doc__)
@@ -196,7 +277,8 @@ def main() -> int:
     p.add_argument("--iters", type=int, default=200, help="timed calls per variant")
     p.add_argument("--variants", default=",".join(VARIANTS), help="comma list")
     p.add_argument("--no-write", action="store_true", help="print only")
-    p.add_argument("--part", choices=("latency", "train", "all"), default="all")
+    p.add_argument("--part", choices=("latency", "train", "efficiency", "all"), default="all")
+    p.add_argument("--rounds", type=int, default=5, help="alternating rounds (--part efficiency)")
     p.add_argument("--train-iters", type=int, default=10, help="timed training steps each")
     args = p.parse_args()
     import onnxruntime as ort
@@ -208,6 +290,13 @@ def main() -> int:
         if not args.no_write:
             write_section("model-train", text)
         if args.part == "train":
+            return 0
+    if args.part in ("efficiency", "all"):
+        text = efficiency_section(args.threads, args.iters // args.rounds, args.rounds)
+        print(text)
+        if not args.no_write:
+            write_section("model-efficiency", text)
+        if args.part == "efficiency":
             return 0
 
     rows = []
