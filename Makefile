@@ -6,7 +6,7 @@ PYTHON ?= python3
 MYPY_EXCLUDE := $(shell $(PYTHON) -c "import torch" 2>/dev/null || echo "--exclude 'python/uavtrack/model/(?!configuration|__init__)[a-z_]+[.]py$$'")
 
 .PHONY: help install test test-fast test-rust test-python bench lint fmt run clean verify-lerobot \
-	reference-model reference-eval
+	reference-model reference-eval ablations ablation-eval
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "} {printf "  %-16s %s\n", $$1, $$2}'
@@ -65,6 +65,24 @@ reference-eval: ## the bundled model and hover on the seen, unseen and zero-shot
 	uavtrack report --paper results/uavtrack-vla-seen results/hover-seen --out docs/results/seen
 	uavtrack report --paper results/uavtrack-vla-unseen results/hover-unseen --out docs/results/unseen
 	uavtrack report --paper results/uavtrack-vla-zero-shot results/hover-zero-shot --out docs/results/zero-shot
+
+# The paper's ablations (docs/ABLATIONS.md): each variant with the reference recipe, 2-4 h each.
+ABLATIONS := no-aux-head no-language no-temporal-compression
+ABLATION_RUNS := $(foreach v,$(ABLATIONS),results/uavtrack-vla-$(v)-SUITE)
+
+ablations: ## needs [train]: train and export the three ablation variants (hours; every step resumes)
+	for v in $(ABLATIONS); do \
+	  uavtrack train configs/ablation-$$v.toml --out runs/uavtrack-vla-$$v --resume && \
+	  uavtrack export runs/uavtrack-vla-$$v --out runs/uavtrack-vla-$$v.onnx || exit $$?; done
+
+ablation-eval: ## the variants beside the bundled model on the three suites; tables in docs/results/ablations/
+	for s in seen unseen zero-shot; do \
+	  uavtrack evaluate vla --suite $$s --batch 8 --resume --no-progress || exit $$?; \
+	  for v in $(ABLATIONS); do \
+	    uavtrack evaluate runs/uavtrack-vla-$$v.onnx --suite $$s --batch 8 --resume --no-progress \
+	    || exit $$?; done; \
+	  uavtrack report --paper results/uavtrack-vla-$$s $(subst SUITE,$$s,$(ABLATION_RUNS)) \
+	    --out docs/results/ablations/$$s || exit $$?; done
 
 clean: ## remove build outputs
 	cargo clean

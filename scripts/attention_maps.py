@@ -11,6 +11,8 @@ much of that attention falls on the tokens that the target's box covers, against
 tokens' share of the frame: a ratio of 1 is attention spread evenly, above 1 means the
 instruction looks at the target's place. The same ratio for the box mirrored left to right
 is the control: attention that only favours the middle of the frame scores the same on both.
+Both are also given over the steps where the box's centre is more than one token's width off
+the frame's vertical midline, where the two boxes cover different tokens.
 Writes the sheet (PNG) and the figures (JSON beside it).
 Needs ``onnx`` (``[train]`` or ``[test]``):
 
@@ -34,6 +36,14 @@ from uavtrack.policy import PolicyBatch
 from uavtrack.specs import DISTANCES, SEEN_TOWNS, TARGET_TYPES
 
 CAPTION_PX = 16
+# The attention ratios: on the target's box and on its mirror image, over every step with the
+# target in view and over the steps with it off the frame's middle.
+MEASURES = (
+    "target_ratio",
+    "mirrored_ratio",
+    "off_centre_target_ratio",
+    "off_centre_mirrored_ratio",
+)
 
 
 def covered_cells(bbox: list[float], side: int, size: int) -> np.ndarray:
@@ -65,7 +75,8 @@ def fly(policy: FusionAttention, seed: int, target: str, distance: str, steps: s
     env = TrackingEnv(towns=SEEN_TOWNS, target_types=[target], distances=[distance])
     obs, info = env.reset(seed=seed)
     noise = np.random.default_rng(seed)
-    tiles, ratios, mirrored, shares = [], [], [], []
+    tiles, shares = [], []
+    ratios: dict[str, list[float]] = {k: [] for k in MEASURES}
     for step in range(horizon):
         batch = PolicyBatch(
             state=obs["state"][None], instructions=(env.instruction,), keys=("a",),
@@ -77,10 +88,12 @@ def fly(policy: FusionAttention, seed: int, target: str, distance: str, steps: s
         shares.append(float(share[0]))
         if bbox is not None:
             size = frame.shape[1]
-            ratios.append(target_ratio(grid[0], list(bbox), size))
-            mirrored.append(
-                target_ratio(grid[0], [size - bbox[2], bbox[1], size - bbox[0], bbox[3]], size)
-            )
+            mirror = [size - bbox[2], bbox[1], size - bbox[0], bbox[3]]
+            pair = (target_ratio(grid[0], list(bbox), size), target_ratio(grid[0], mirror, size))
+            off = abs((bbox[0] + bbox[2]) / 2 - size / 2) > size / grid.shape[-1]
+            for prefix in ("", "off_centre_") if off else ("",):
+                ratios[f"{prefix}target_ratio"].append(pair[0])
+                ratios[f"{prefix}mirrored_ratio"].append(pair[1])
         if step in steps:
             img = overlay(frame, grid[0])
             box = outline_box(bbox, frame.shape) if bbox is not None else None
@@ -92,7 +105,7 @@ def fly(policy: FusionAttention, seed: int, target: str, distance: str, steps: s
         if terminated or truncated:
             break
     return {"instruction": env.instruction, "town": env.spec_dict["town"], "steps": step + 1,
-            "tiles": tiles, "ratios": ratios, "mirrored": mirrored, "shares": shares}  # fmt: skip
+            "tiles": tiles, "ratios": ratios, "shares": shares}  # fmt: skip
 
 
 def _bootstrap(values: list[float], seed: int = 0) -> list[float]:
@@ -133,26 +146,29 @@ def main() -> int:
                 fill=(30, 30, 30), font=ImageFont.load_default(13),
             )  # fmt: skip
             rows.append([_caption(title, f"{target}, {distance}"), *ep["tiles"]])
-        seen = bool(ep["ratios"])
-        episodes.append({k: ep[k] for k in ("instruction", "town", "steps")} | {
-            "target_ratio": float(np.mean(ep["ratios"])) if seen else None,
-            "mirrored_ratio": float(np.mean(ep["mirrored"])) if seen else None,
-            "frame_share": float(np.mean(ep["shares"])),
-        })  # fmt: skip
+        episodes.append(
+            {k: ep[k] for k in ("instruction", "town", "steps")}
+            | {k: float(np.mean(v)) if v else None for k, v in ep["ratios"].items()}
+            | {"off_centre_steps": len(ep["ratios"]["off_centre_target_ratio"]),
+               "frame_share": float(np.mean(ep["shares"]))}
+        )  # fmt: skip
         print(episodes[-1], flush=True)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tile_rows(rows).save(out)
     report: dict = {"policy": policy.name, "seed": args.seed, "layers": args.layers}
-    for key in ("target_ratio", "mirrored_ratio", "frame_share"):
+    for key in (*MEASURES, "frame_share"):
         values = [e[key] for e in episodes if e[key] is not None]
-        report[key] = float(np.mean(values))
-        report[f"{key}_ci"] = _bootstrap(values)
+        report[key] = float(np.mean(values)) if values else None
+        report[f"{key}_ci"] = _bootstrap(values) if values else None
+        report[f"{key}_episodes"] = len(values)
     report["episodes"] = episodes
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"wrote {out} and {out.with_suffix('.json')}")
-    for key in ("target_ratio", "mirrored_ratio", "frame_share"):
-        print(f"{key}: {report[key]:.2f} {np.round(report[f'{key}_ci'], 2).tolist()}")
+    for key in (*MEASURES, "frame_share"):
+        if report[key] is not None:
+            ci = np.round(report[f"{key}_ci"], 2).tolist()
+            print(f"{key}: {report[key]:.2f} {ci} over {report[f'{key}_episodes']} episodes")
     return 0
 
 
