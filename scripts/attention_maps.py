@@ -47,12 +47,17 @@ MEASURES = (
 
 
 def covered_cells(bbox: list[float], side: int, size: int) -> np.ndarray:
-    """A boolean ``[side, side]`` mask of the grid cells that the box touches."""
+    """A boolean ``[side, side]`` mask of the grid cells that the box touches.
+
+    A box reaching past the frame keeps at least its cell at the frame's edge.
+    """
     cell = size / side
-    c0, c1 = int(bbox[0] // cell), int(min(bbox[2], size - 1) // cell)
-    r0, r1 = int(bbox[1] // cell), int(min(bbox[3], size - 1) // cell)
+
+    def index(v: float) -> int:
+        return min(max(int(v // cell), 0), side - 1)
+
     mask = np.zeros((side, side), bool)
-    mask[max(r0, 0) : r1 + 1, max(c0, 0) : c1 + 1] = True
+    mask[index(bbox[1]) : index(bbox[3]) + 1, index(bbox[0]) : index(bbox[2]) + 1] = True
     return mask
 
 
