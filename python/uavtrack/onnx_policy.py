@@ -136,6 +136,17 @@ class OnnxPolicy:
         Raises:
             PolicyRuntimeError: the model raised in onnxruntime.
         """
+        feed = self._feed(batch)
+        try:
+            out = self.session.run(self._outputs, feed)
+        except Exception as e:  # onnxruntime's own error types
+            raise PolicyRuntimeError(
+                f"policy {self.name!r} raised in session.run: {str(e).strip()}"
+            ) from e
+        return out[0], out[1] if self.has_target_pose else None
+
+    def _feed(self, batch: PolicyBatch) -> dict[str, np.ndarray | None]:
+        """The contract's inputs for `batch`: its frames, state, padded tokens and noise."""
         ids, mask = self._token_rows(batch.instructions)
         feed: dict[str, np.ndarray | None] = {
             "images": batch.images,
@@ -145,13 +156,7 @@ class OnnxPolicy:
         }
         if self.inputs.noise:
             feed["noise"] = batch.noise
-        try:
-            out = self.session.run(self._outputs, feed)
-        except Exception as e:  # onnxruntime's own error types
-            raise PolicyRuntimeError(
-                f"policy {self.name!r} raised in session.run: {str(e).strip()}"
-            ) from e
-        return out[0], out[1] if self.has_target_pose else None
+        return feed
 
     def _token_rows(self, texts: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         rows = self._rows.get(texts)

@@ -27,11 +27,11 @@ from PIL import Image
 from ..errors import PolicyContractError
 from ..onnx_policy import OnnxPolicy
 from ..policy import PolicyBatch
+from ..protocol import HISTORY_FRAMES
 
 if TYPE_CHECKING:
     import onnx
 
-HISTORY_FRAMES = 3
 _SCOPES = "pkg.torch.onnx.name_scopes"
 
 
@@ -52,7 +52,8 @@ def _fusion_softmaxes(model: onnx.ModelProto) -> list[str]:
 def frame_tokens(visual_tokens: int, temporal_compression: bool, ratio: int) -> int:
     """The current frame's token count N, from the number of visual tokens T_v.
 
-    T_v = N + 3 ceil(N / ratio) with temporal compression and 4 N without it.
+    T_v = N + 3 ceil(N / ratio) with temporal compression and 4 N without it (the contract's
+    four frames: three history frames and the current one).
 
     Raises:
         ValueError: no square N gives `visual_tokens`.
@@ -60,7 +61,7 @@ def frame_tokens(visual_tokens: int, temporal_compression: bool, ratio: int) -> 
     for side in range(1, 64):
         n = side * side
         history = math.ceil(n / ratio) if temporal_compression else n
-        if n + HISTORY_FRAMES * history == visual_tokens:
+        if n + (HISTORY_FRAMES - 1) * history == visual_tokens:
             return n
     raise ValueError(f"{visual_tokens} visual tokens fit no square grid of the current frame")
 
@@ -120,30 +121,40 @@ class FusionAttention(OnnxPolicy):
             probabilities ``[B, heads, T, T]`` (queries by keys) and the instruction mask
             ``[B, L]``.
         """
-        ids, mask = self._token_rows(batch.instructions)
-        feed = {"images": batch.images, "state": batch.state,
-                "instruction_ids": ids, "instruction_mask": mask}  # fmt: skip
-        if self.inputs.noise:
-            feed["noise"] = batch.noise
-        out = self._probe.run([*self._outputs, *self.layers], feed)
+        out = self._probe.run([*self._outputs, *self.layers], self._feed(batch))
         k = len(self._outputs)
         pose = out[1] if self.has_target_pose else None
+        _, mask = self._token_rows(batch.instructions)  # the rows the feed used (cached)
         return out[0], pose, list(out[k:]), mask
 
     def language_to_frame(
         self, batch: PolicyBatch, last_layers: int = 2
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The instruction's attention over the current frame's tokens for `batch`.
+
+        One call of the graph; :meth:`frame_map` says what comes back.
+        """
+        _, _, layers, mask = self.attention(batch)
+        return self.frame_map(layers, mask, last_layers)
+
+    def frame_map(
+        self, layers: list[np.ndarray], mask: np.ndarray, last_layers: int = 2
     ) -> tuple[np.ndarray, np.ndarray]:
         """The instruction's attention over the current frame's tokens, as a grid.
 
         Averaged over the heads, the instruction's real (unpadded) tokens and the last
         `last_layers` fusion layers, as the paper's figure.
 
+        Args:
+            layers: The fusion layers' attention, as :meth:`attention` returns it.
+            mask: The instruction mask :meth:`attention` returns with it.
+            last_layers: How many of the last layers are averaged.
+
         Returns:
             The grid ``[B, side, side]`` (row-major over the frame, as the backbone's
             feature map) and the share of the instruction's attention that goes to the
             current frame at all ``[B]``.
         """
-        _, _, layers, mask = self.attention(batch)
         probs = np.mean(np.stack(layers[-last_layers:]), axis=(0, 2))  # [B, T, T]
         words = mask.shape[1]
         visual = probs.shape[-1] - words - 1
