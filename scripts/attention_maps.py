@@ -88,7 +88,9 @@ def fly(policy: FusionAttention, seed: int, target: str, distance: str, steps: s
             steps=np.array([step]), images=obs["images"][None],
             noise=noise.standard_normal((1, 25, 4)).astype(np.float32),
         )  # fmt: skip
-        grid, share = policy.language_to_frame(batch, layers)
+        # one call of the graph: the actions flown and the attention drawn
+        actions, _, attention, mask = policy.attention(batch)
+        grid, share = policy.frame_map(attention, mask, layers)
         frame, bbox = obs["images"][-1], info.get("bbox_policy")
         shares.append(float(share[0]))
         if bbox is not None:
@@ -105,7 +107,6 @@ def fly(policy: FusionAttention, seed: int, target: str, distance: str, steps: s
             if box is not None:
                 ImageDraw.Draw(img).rectangle(box, outline=OUTLINE_COLOR)
             tiles.append(_caption(img, f"step {step}: {100 * share[0]:.0f}% on the frame"))
-        actions, _ = policy.run(batch)
         obs, _, terminated, truncated, info = env.step(actions[0])
         if terminated or truncated:
             break
