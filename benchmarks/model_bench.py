@@ -74,6 +74,19 @@ def _breakdown(m: Any, tensors: list, iters: int) -> dict[str, float]:
     return out
 
 
+def _feed(path: Path) -> dict[str, np.ndarray]:
+    """Batch-1 inputs of an export: random frames, state and noise (seed 0), :data:`PROMPT`."""
+    from uavtrack import OnnxPolicy
+
+    ids, mask = (a[None] for a in OnnxPolicy(path).tokenize(PROMPT))
+    g = np.random.default_rng(0)
+    images = g.integers(0, 256, (1, 4, 224, 224, 3), dtype=np.uint8)
+    state = g.normal(size=(1, 4)).astype(np.float32)
+    noise = g.normal(size=(1, 25, 4)).astype(np.float32)
+    return {"images": images, "state": state, "instruction_ids": ids,
+            "instruction_mask": mask, "noise": noise}  # fmt: skip
+
+
 def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
     """Exports one variant and times it in onnxruntime and torch, in alternating blocks."""
     import onnxruntime as ort
@@ -91,15 +104,8 @@ def measure(name: str, threads: int, iters: int, tmp: Path) -> dict:
     options = ort.SessionOptions()
     options.intra_op_num_threads = threads
     session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-    policy_tok = __import__("uavtrack").OnnxPolicy(path)
-    ids, mask = (a[None] for a in policy_tok.tokenize(PROMPT))
-    g = np.random.default_rng(0)
-    images = g.integers(0, 256, (1, 4, 224, 224, 3), dtype=np.uint8)
-    images[:, 0] = 0
-    state = g.normal(size=(1, 4)).astype(np.float32)
-    noise = g.normal(size=(1, 25, 4)).astype(np.float32)
-    feed = {"images": images, "state": state, "instruction_ids": ids,
-            "instruction_mask": mask, "noise": noise}  # fmt: skip
+    feed = _feed(path)
+    feed["images"][:, 0] = 0
     tensors = [torch.from_numpy(feed[k]) for k in feed]
     torch.set_num_threads(threads)
     ort_t, torch_t = [], []
@@ -236,15 +242,7 @@ def efficiency_section(threads: int, iters: int, rounds: int) -> str:
             sessions[label] = ort.InferenceSession(str(path), options,
                                                    providers=["CPUExecutionProvider"])  # fmt: skip
             tokens[label] = model.num_visual_tokens
-            if not feed:
-                ids, mask = (
-                    a[None] for a in __import__("uavtrack").OnnxPolicy(path).tokenize(PROMPT)
-                )
-                g = np.random.default_rng(0)
-                feed = {"images": g.integers(0, 256, (1, 4, 224, 224, 3), dtype=np.uint8),
-                        "state": g.normal(size=(1, 4)).astype(np.float32),
-                        "instruction_ids": ids, "instruction_mask": mask,
-                        "noise": g.normal(size=(1, 25, 4)).astype(np.float32)}  # fmt: skip
+            feed = feed or _feed(path)
         times = _ort_times(sessions, feed, iters, rounds)
     stats = {k: {"mean": 1e3 * float(np.mean(v))} | _quantiles(v) for k, v in times.items()}
     full, plain = (stats[k] for k in names)
