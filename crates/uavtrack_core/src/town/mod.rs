@@ -11,6 +11,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 mod build;
+pub mod drive;
 pub mod network;
 use build::{build_buildings, build_crossings, build_obstacles, build_walk_graph};
 
