@@ -13,6 +13,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 mod build;
 pub mod drive;
 pub mod network;
+pub mod surface;
 use build::{build_buildings, build_crossings, build_obstacles, build_walk_graph};
 
 pub const SEEN_TOWNS: [&str; 5] = ["Town02", "Town05", "Town06", "Town07", "Town10HD"];
