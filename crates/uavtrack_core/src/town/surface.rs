@@ -94,7 +94,7 @@ pub fn strip_outline(line: &[[f32; 2]], width: f32) -> Vec<[f32; 2]> {
     };
     let mut left = Vec::with_capacity(n);
     let mut right = Vec::with_capacity(n);
-    for i in 0..n {
+    for (i, &point) in line.iter().enumerate() {
         let d = match i {
             0 => dir(0),
             _ if i == n - 1 => dir(n - 2),
@@ -113,8 +113,8 @@ pub fn strip_outline(line: &[[f32; 2]], width: f32) -> Vec<[f32; 2]> {
             (1.0 / (d[0] * q[0] + d[1] * q[1]).max(0.5)).min(2.0)
         };
         let normal = [-d[1] * half * stretch, d[0] * half * stretch];
-        left.push([line[i][0] + normal[0], line[i][1] + normal[1]]);
-        right.push([line[i][0] - normal[0], line[i][1] - normal[1]]);
+        left.push([point[0] + normal[0], point[1] + normal[1]]);
+        right.push([point[0] - normal[0], point[1] - normal[1]]);
     }
     right.reverse();
     left.extend(right);
