@@ -13,6 +13,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 mod build;
 pub mod drive;
 pub mod network;
+pub mod sidewalk;
 pub mod surface;
 use build::{build_buildings, build_crossings, build_obstacles, build_walk_graph};
 

@@ -78,13 +78,12 @@ pub fn triangulate(poly: &[[f32; 2]]) -> Vec<[usize; 3]> {
     out
 }
 
-/// A strip of `width` along a polyline: its outline, left side forward then right side back.
+/// A polyline moved sideways by `d` (m, positive to the left of its direction).
 ///
-/// Joints are mitred, with the miter capped at 2x the half width so that a hairpin stays
-/// bounded.
-pub fn strip_outline(line: &[[f32; 2]], width: f32) -> Vec<[f32; 2]> {
+/// Joints are mitred, with the miter capped at 2x `d` so that a hairpin stays bounded.
+/// Repeated points should be dropped first ([`super::drive::Polyline::new`]).
+pub fn offset_line(line: &[[f32; 2]], d: f32) -> Vec<[f32; 2]> {
     let n = line.len();
-    let half = 0.5 * width;
     let dir = |i: usize| {
         let (a, b) = (line[i], line[i + 1]);
         let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2))
@@ -92,33 +91,35 @@ pub fn strip_outline(line: &[[f32; 2]], width: f32) -> Vec<[f32; 2]> {
             .max(1e-6);
         [(b[0] - a[0]) / l, (b[1] - a[1]) / l]
     };
-    let mut left = Vec::with_capacity(n);
-    let mut right = Vec::with_capacity(n);
-    for (i, &point) in line.iter().enumerate() {
-        let d = match i {
-            0 => dir(0),
-            _ if i == n - 1 => dir(n - 2),
-            _ => {
-                let (p, q) = (dir(i - 1), dir(i));
-                let m = [p[0] + q[0], p[1] + q[1]];
-                let l = (m[0] * m[0] + m[1] * m[1]).sqrt().max(1e-6);
-                [m[0] / l, m[1] / l]
+    line.iter()
+        .enumerate()
+        .map(|(i, &point)| {
+            if n < 2 {
+                return point;
             }
-        };
-        // the miter's stretch: 1 / cos(half the turn), capped
-        let stretch = if i == 0 || i == n - 1 {
-            1.0
-        } else {
-            let q = dir(i);
-            (1.0 / (d[0] * q[0] + d[1] * q[1]).max(0.5)).min(2.0)
-        };
-        let normal = [-d[1] * half * stretch, d[0] * half * stretch];
-        left.push([point[0] + normal[0], point[1] + normal[1]]);
-        right.push([point[0] - normal[0], point[1] - normal[1]]);
-    }
-    right.reverse();
-    left.extend(right);
-    left
+            let (bisector, stretch) = match i {
+                0 => (dir(0), 1.0),
+                _ if i == n - 1 => (dir(n - 2), 1.0),
+                _ => {
+                    let (p, q) = (dir(i - 1), dir(i));
+                    let m = [p[0] + q[0], p[1] + q[1]];
+                    let l = (m[0] * m[0] + m[1] * m[1]).sqrt().max(1e-6);
+                    let b = [m[0] / l, m[1] / l];
+                    // 1 / cos(half the turn), capped
+                    (b, (1.0 / (b[0] * q[0] + b[1] * q[1]).max(0.5)).min(2.0))
+                }
+            };
+            let k = d * stretch;
+            [point[0] - bisector[1] * k, point[1] + bisector[0] * k]
+        })
+        .collect()
+}
+
+/// A strip of `width` along a polyline: its outline, left side forward then right side back.
+pub fn strip_outline(line: &[[f32; 2]], width: f32) -> Vec<[f32; 2]> {
+    let mut outline = offset_line(line, 0.5 * width);
+    outline.extend(offset_line(line, -0.5 * width).into_iter().rev());
+    outline
 }
 
 #[cfg(test)]
