@@ -15,6 +15,7 @@ pub mod drive;
 pub mod network;
 pub mod sidewalk;
 pub mod surface;
+pub mod walk;
 use build::{build_buildings, build_crossings, build_obstacles, build_walk_graph};
 
 pub const SEEN_TOWNS: [&str; 5] = ["Town02", "Town05", "Town06", "Town07", "Town10HD"];

@@ -31,7 +31,7 @@ pub struct Sidewalk {
 }
 
 /// Lane segments in a uniform grid, for "is this point on a lane?".
-struct LaneIndex<'a> {
+pub(crate) struct LaneIndex<'a> {
     cell: f32,
     cells: HashMap<(i32, i32), Vec<usize>>,
     /// (a, b, half width) per segment
@@ -72,7 +72,7 @@ pub fn point_in_polygon(p: [f32; 2], poly: &[[f32; 2]]) -> bool {
 }
 
 impl<'a> LaneIndex<'a> {
-    fn new(net: &'a RoadNetwork) -> LaneIndex<'a> {
+    pub(crate) fn new(net: &'a RoadNetwork) -> LaneIndex<'a> {
         let cell = 16.0;
         let mut index = LaneIndex {
             cell,
@@ -98,18 +98,22 @@ impl<'a> LaneIndex<'a> {
 
     /// Whether a disc of `radius` at `p` touches a lane or lies in a junction.
     fn blocked(&self, p: [f32; 2], radius: f32) -> bool {
-        let on_lane = self.cells.get(&cell_of(p, self.cell)).is_some_and(|ks| {
-            ks.iter().any(|&k| {
-                let (a, b, half) = self.segments[k];
-                distance_to_segment(p, a, b) < half + radius
-            })
-        });
-        on_lane
+        blocked_by_lane(self, p, radius)
             || self
                 .junctions
                 .iter()
                 .any(|j| j.len() >= 3 && point_in_polygon(p, j))
     }
+}
+
+/// Whether a disc of `radius` at `p` touches a lane (junctions' internal lanes included).
+pub(crate) fn blocked_by_lane(index: &LaneIndex, p: [f32; 2], radius: f32) -> bool {
+    index.cells.get(&cell_of(p, index.cell)).is_some_and(|ks| {
+        ks.iter().any(|&k| {
+            let (a, b, half) = index.segments[k];
+            distance_to_segment(p, a, b) < half + radius
+        })
+    })
 }
 
 /// The sidewalks of `net`, each `width` wide.
