@@ -3,6 +3,7 @@
 //! CARLA's map gives (SUMO's internal lanes, joined).
 
 use super::network::{LaneKind, RoadNetwork};
+use super::RoadClass;
 
 /// A polyline with its cumulative lengths, walked by arc length.
 #[derive(Clone, Debug)]
@@ -72,9 +73,25 @@ pub struct DriveLane {
     pub lane: usize,
     pub path: Polyline,
     pub width: f32,
-    /// The speed limit (m/s).
+    /// The speed limit (m/s) the file gives: netconvert's default of 13.89 for every lane of
+    /// CARLA's eight towns, which carry no limits of their own.
     pub speed: f32,
+    /// The road's class by its driving lanes per direction ([`road_class`]), which sets the
+    /// vehicles' speeds as in the procedural towns.
+    pub class: RoadClass,
     pub turns: Vec<Turn>,
+}
+
+/// A road's class from its driving lanes in one direction: 1 local, 2-3 arterial (Town10HD's
+/// downtown, Town05's ring), 4 or more highway (Town04's loop, Town06's highways). A rural
+/// town's local roads are rural ones.
+pub fn road_class(lanes: usize, rural: bool) -> RoadClass {
+    match lanes {
+        0 | 1 if rural => RoadClass::Rural,
+        0 | 1 => RoadClass::Local,
+        2 | 3 => RoadClass::Arterial,
+        _ => RoadClass::Highway,
+    }
 }
 
 /// The driving lanes of a network and the turns between them.
@@ -95,7 +112,8 @@ fn wrap(angle: f32) -> f32 {
 impl DriveGraph {
     /// The driving lanes of `net` between junctions, and their turns. Parking strips are left
     /// out, and so are Town03's bidirectional centre lanes, which no connection joins.
-    pub fn new(net: &RoadNetwork) -> DriveGraph {
+    /// `rural`: the town's one-lane roads are rural ([`road_class`]).
+    pub fn new(net: &RoadNetwork, rural: bool) -> DriveGraph {
         let drives = |k: usize| {
             let l = &net.lanes[k];
             !l.internal && l.kind == LaneKind::Driving
@@ -106,11 +124,17 @@ impl DriveGraph {
             let path = Polyline::new(l.shape.iter().copied());
             if drives(k) && path.points.len() >= 2 {
                 index[k] = lanes.len();
+                let driving = net.edges[l.edge]
+                    .lanes
+                    .iter()
+                    .filter(|&&m| drives(m))
+                    .count();
                 lanes.push(DriveLane {
                     lane: k,
                     path,
                     width: l.width,
                     speed: l.speed,
+                    class: road_class(driving, rural),
                     turns: Vec::new(),
                 });
             }
@@ -177,7 +201,10 @@ mod tests {
 
     fn graph(name: &str) -> DriveGraph {
         let path = format!("{}/maps/{name}.net.xml", env!("CARGO_MANIFEST_DIR"));
-        DriveGraph::new(&RoadNetwork::parse(&std::fs::read_to_string(path).unwrap()).unwrap())
+        DriveGraph::new(
+            &RoadNetwork::parse(&std::fs::read_to_string(path).unwrap()).unwrap(),
+            name == "Town07",
+        )
     }
 
     #[test]
@@ -187,6 +214,7 @@ mod tests {
             path: Polyline::new([[0.0, 0.0], [1.0, 0.0]]),
             width: 3.0,
             speed: 10.0,
+            class: RoadClass::Local,
             turns: turns
                 .iter()
                 .map(|&to| Turn {
@@ -201,6 +229,20 @@ mod tests {
             lanes: vec![lane(&[1]), lane(&[0]), lane(&[0, 3]), lane(&[4]), lane(&[])],
         };
         assert_eq!(g.endless(), vec![true, true, true, false, false]);
+    }
+
+    #[test]
+    fn lanes_get_their_class_from_their_road() {
+        let count = |g: &DriveGraph, c: RoadClass| g.lanes.iter().filter(|l| l.class == c).count();
+        let town04 = graph("Town04");
+        // the loop: 32 edges of 4 lanes
+        assert_eq!(count(&town04, RoadClass::Highway), 128);
+        assert!(graph("Town01")
+            .lanes
+            .iter()
+            .all(|l| l.class == RoadClass::Local));
+        let town07 = graph("Town07");
+        assert!(count(&town07, RoadClass::Rural) > 100 && count(&town07, RoadClass::Local) == 0);
     }
 
     #[test]
