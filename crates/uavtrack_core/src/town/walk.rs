@@ -38,8 +38,15 @@ pub fn walk_graph(net: &RoadNetwork, walks: &[Sidewalk]) -> WalkGraph {
     let index = LaneIndex::new(net);
     let mut nodes: Vec<[f32; 2]> = Vec::new();
     let mut links: Vec<(usize, usize, bool)> = Vec::new();
+    // each sidewalk end and the sidewalk's direction there
     let mut ends: Vec<usize> = Vec::new();
+    let mut tangent: std::collections::HashMap<usize, [f32; 2]> = Default::default();
     for w in walks {
+        let n = w.line.len();
+        let unit = |a: [f32; 2], b: [f32; 2]| {
+            let l = dist(a, b).max(1e-6);
+            [(b[0] - a[0]) / l, (b[1] - a[1]) / l]
+        };
         let mut last: Option<usize> = None;
         for (k, &p) in w.line.iter().enumerate() {
             let at_end = k == 0 || k + 1 == w.line.len();
@@ -53,6 +60,12 @@ pub fn walk_graph(net: &RoadNetwork, walks: &[Sidewalk]) -> WalkGraph {
             last = Some(nodes.len() - 1);
             if at_end {
                 ends.push(nodes.len() - 1);
+                let t = if k == 0 {
+                    unit(w.line[0], w.line[1])
+                } else {
+                    unit(w.line[n - 2], w.line[n - 1])
+                };
+                tangent.insert(nodes.len() - 1, t);
             }
         }
     }
@@ -74,7 +87,18 @@ pub fn walk_graph(net: &RoadNetwork, walks: &[Sidewalk]) -> WalkGraph {
             }
             let (pa, pb) = (nodes[a], nodes[b]);
             let crossing = crosses_a_lane(&index, pa, pb);
-            if !crossing || dist(pa, pb) <= MAX_CROSSING {
+            // a crossing joins the two sides of one arm: their sidewalks run side by side
+            // and it goes across them, not diagonally through the junction to another arm
+            let across = {
+                let (ta, tb) = (tangent[&a], tangent[&b]);
+                let way = [
+                    (pb[0] - pa[0]) / dist(pa, pb).max(1e-6),
+                    (pb[1] - pa[1]) / dist(pa, pb).max(1e-6),
+                ];
+                (ta[0] * tb[0] + ta[1] * tb[1]).abs() > 0.7
+                    && (way[0] * ta[0] + way[1] * ta[1]).abs() < 0.6
+            };
+            if !crossing || (dist(pa, pb) <= MAX_CROSSING && across) {
                 links.push((a, b, crossing));
             }
         }
