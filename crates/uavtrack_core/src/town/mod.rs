@@ -12,6 +12,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 mod build;
 pub mod drive;
+pub mod lots;
 pub mod network;
 pub mod sidewalk;
 pub mod surface;

@@ -81,23 +81,28 @@ impl<'a> LaneIndex<'a> {
             junctions: net.junctions.iter().map(|j| j.shape.as_slice()).collect(),
         };
         for lane in &net.lanes {
-            for w in lane.shape.windows(2) {
-                let k = index.segments.len();
-                index.segments.push((w[0], w[1], 0.5 * lane.width));
-                // every cell the segment's box touches, grown by one cell for the widths
-                let (c0, c1) = (cell_of(w[0], cell), cell_of(w[1], cell));
-                for x in c0.0.min(c1.0) - 1..=c0.0.max(c1.0) + 1 {
-                    for y in c0.1.min(c1.1) - 1..=c0.1.max(c1.1) + 1 {
-                        index.cells.entry((x, y)).or_default().push(k);
-                    }
-                }
-            }
+            index.add_line(&lane.shape, 0.5 * lane.width);
         }
         index
     }
 
+    /// Adds a strip of `half` width each side of `line` (widths up to 10 m).
+    pub(crate) fn add_line(&mut self, line: &[[f32; 2]], half: f32) {
+        for w in line.windows(2) {
+            let k = self.segments.len();
+            self.segments.push((w[0], w[1], half));
+            // every cell the segment's box touches, grown by one cell for the widths
+            let (c0, c1) = (cell_of(w[0], self.cell), cell_of(w[1], self.cell));
+            for x in c0.0.min(c1.0) - 1..=c0.0.max(c1.0) + 1 {
+                for y in c0.1.min(c1.1) - 1..=c0.1.max(c1.1) + 1 {
+                    self.cells.entry((x, y)).or_default().push(k);
+                }
+            }
+        }
+    }
+
     /// Whether a disc of `radius` at `p` touches a lane or lies in a junction.
-    fn blocked(&self, p: [f32; 2], radius: f32) -> bool {
+    pub(crate) fn blocked(&self, p: [f32; 2], radius: f32) -> bool {
         blocked_by_lane(self, p, radius)
             || self
                 .junctions
