@@ -1,14 +1,16 @@
-//! Buildings of a CARLA town, placed behind its sidewalks in the town's character (its
-//! [`TownStyle`]): lots of the style's frontage along each sidewalk, set back by the style's
-//! setback, each built on with the style's density and heights. Deterministic per town.
+//! Buildings and street furniture of a CARLA town, placed along its sidewalks in the town's
+//! character (its [`TownStyle`]): lots of the style's frontage along each sidewalk, set back
+//! by the style's setback, each built on with the style's density and heights; poles and
+//! street trees at the curb, field trees in the open. Deterministic per town.
 //!
 //! Buildings stay axis-aligned boxes, as the scene and the renderer take them: along a road
 //! that runs diagonally a lot gets a smaller square footprint. A lot is left empty where its
 //! box would touch a lane, a junction, a sidewalk, a walk link or another building.
 
+use super::build::tree;
 use super::network::RoadNetwork;
 use super::sidewalk::{LaneIndex, Sidewalk};
-use super::{Building, TownStyle, WalkGraph};
+use super::{Building, Obstacle, ObstacleKind, TownStyle, WalkGraph};
 use crate::rng::Rng;
 
 /// The palette of facades (as the procedural towns').
@@ -119,6 +121,65 @@ pub fn place_buildings(
     out
 }
 
+/// Poles and street trees at the curb side of each sidewalk (poles every `pole_spacing`,
+/// trees every `tree_spacing` where the style has them), and the style's field trees in the
+/// open, off roads, sidewalks, walk links and buildings.
+pub fn place_furniture(
+    rng: &mut Rng,
+    net: &RoadNetwork,
+    walks: &[Sidewalk],
+    graph: &WalkGraph,
+    buildings: &[Building],
+    style: &TownStyle,
+) -> Vec<Obstacle> {
+    let mut out = Vec::new();
+    for w in walks {
+        let line = super::drive::Polyline::new(w.line.iter().copied());
+        // towards the road: the right sidewalk's road is on its left
+        let toward = if w.right { 1.0 } else { -1.0 };
+        let curb = |s: f32, inset: f32| {
+            let (p, h) = line.at(s);
+            let k = toward * (0.5 * w.width - inset);
+            [p[0] - h.sin() * k, p[1] + h.cos() * k]
+        };
+        let mut s = rng.range(0.0, style.pole_spacing);
+        while s < line.length() {
+            let position = curb(s, 0.3);
+            out.push(Obstacle {
+                kind: ObstacleKind::Pole,
+                position,
+                height: rng.range(6.0, 8.0),
+                radius: 0.12,
+                canopy: 0.0,
+            });
+            s += style.pole_spacing;
+        }
+        if let Some(spacing) = style.tree_spacing {
+            let mut s = rng.range(2.0, spacing);
+            while s < line.length() {
+                out.push(tree(rng, curb(s, 0.45), (1.3, 2.2), 0.18));
+                s += spacing * rng.range(0.8, 1.3);
+            }
+        }
+    }
+    let index = occupied(net, walks, graph);
+    let [x0, y0, x1, y1] = net.bounds;
+    let (mut placed, mut tries) = (0, 0);
+    while placed < style.field_trees && tries < style.field_trees * 30 {
+        tries += 1;
+        let p = [rng.range(x0, x1), rng.range(y0, y1)];
+        let clear = buildings.iter().all(|b| {
+            (p[0] - b.center[0]).abs() > b.half[0] + 4.0
+                || (p[1] - b.center[1]).abs() > b.half[1] + 4.0
+        });
+        if clear && !index.blocked(p, 4.0) {
+            out.push(tree(rng, p, (1.8, 3.2), 0.25));
+            placed += 1;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,6 +223,39 @@ mod tests {
                 buildings.len() as f32 > length / 100.0,
                 "{name}: {} buildings",
                 buildings.len()
+            );
+        }
+    }
+
+    #[test]
+    fn street_furniture_stands_on_the_sidewalks_and_field_trees_in_the_open() {
+        for name in ["Town07", "Town10HD"] {
+            let (net, walks, graph, buildings) = build(name);
+            let style = town_style(name).unwrap();
+            let mut rng = Rng::stream(0x0b57_u64, name);
+            let things = place_furniture(&mut rng, &net, &walks, &graph, &buildings, &style);
+            let lanes = LaneIndex::new(&net);
+            let mut on_walks = LaneIndex::new(&net);
+            for w in &walks {
+                on_walks.add_line(&w.line, 0.5 * w.width);
+            }
+            let trees = things
+                .iter()
+                .filter(|o| o.kind == ObstacleKind::Tree)
+                .count();
+            for o in &things {
+                // nothing on a lane; poles and street trees on a sidewalk
+                assert!(
+                    !super::super::sidewalk::blocked_by_lane(&lanes, o.position, 0.1),
+                    "{name}"
+                );
+                let street = o.kind == ObstacleKind::Pole || o.radius < 0.2;
+                assert!(!street || on_walks.blocked(o.position, 0.0), "{name}");
+            }
+            assert!(
+                things.len() > 20 && trees > 0,
+                "{name}: {} things, {trees} trees",
+                things.len()
             );
         }
     }
