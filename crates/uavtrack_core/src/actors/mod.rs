@@ -14,6 +14,7 @@ use motion::{
 };
 pub use motion::{PedestrianMotion, VehicleMotion};
 
+pub mod lane_motion;
 mod motion;
 use serde::{Deserialize, Serialize};
 

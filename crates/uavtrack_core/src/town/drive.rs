@@ -109,6 +109,72 @@ fn wrap(angle: f32) -> f32 {
     }
 }
 
+/// Turns sharper than this (rad) are U-turns: netconvert's turnarounds at dead ends, some a
+/// few centimetres long, are left out (their lanes become dead ends, see
+/// [`DriveGraph::endless`]).
+const U_TURN: f32 = 2.5;
+
+/// Lanes shorter than this (m) are folded into the turns through them.
+const STUB: f32 = 1.0;
+
+/// The graph without its stub lanes: netconvert leaves lanes of a few decimetres between
+/// lane sections (Town03 has some 0.20 m long, pointing against the traffic), whose heading
+/// means nothing. Each turn into a stub is replaced by turns past it into the stub's
+/// successors, along the turn's path, the stub's and the next turn's.
+fn contract_stubs(mut lanes: Vec<DriveLane>) -> DriveGraph {
+    let stub: Vec<bool> = lanes.iter().map(|l| l.path.length() < STUB).collect();
+    for _ in 0..8 {
+        let mut changed = false;
+        for v in 0..lanes.len() {
+            if stub[v] || !lanes[v].turns.iter().any(|t| stub[t.to]) {
+                continue;
+            }
+            let out = lanes[v].path.at(f32::INFINITY).1;
+            let mut turns = Vec::new();
+            for t in std::mem::take(&mut lanes[v].turns) {
+                if !stub[t.to] {
+                    turns.push(t);
+                    continue;
+                }
+                for next in &lanes[t.to].turns {
+                    // past the stub: this turn without its end, the next without its start
+                    let (a, b) = (&t.path.points, &next.path.points);
+                    let points = a[..a.len().saturating_sub(1).max(1)]
+                        .iter()
+                        .chain(&b[1.min(b.len() - 1)..]);
+                    let into = lanes[next.to].path.at(0.0).1;
+                    turns.push(Turn {
+                        to: next.to,
+                        path: Polyline::new(points.copied()),
+                        angle: wrap(into - out),
+                    });
+                }
+            }
+            lanes[v].turns = turns;
+            changed = true;
+        }
+        if !changed {
+            break;
+        }
+    }
+    // renumber the lanes that stay
+    let mut index = vec![usize::MAX; lanes.len()];
+    let mut kept = Vec::new();
+    for (v, lane) in lanes.into_iter().enumerate() {
+        if !stub[v] {
+            index[v] = kept.len();
+            kept.push(lane);
+        }
+    }
+    for lane in &mut kept {
+        lane.turns.retain(|t| index[t.to] != usize::MAX);
+        for t in &mut lane.turns {
+            t.to = index[t.to];
+        }
+    }
+    DriveGraph { lanes: kept }
+}
+
 impl DriveGraph {
     /// The driving lanes of `net` between junctions, and their turns. Parking strips are left
     /// out, and so are Town03's bidirectional centre lanes, which no connection joins.
@@ -146,20 +212,33 @@ impl DriveGraph {
             }
             let end = *lanes[from].path.points.last().expect("two points at least");
             let start = lanes[to].path.points[0];
-            let via = c
-                .via
-                .iter()
-                .flat_map(|&v| net.lanes[v].shape.iter().copied());
-            let path = Polyline::new(std::iter::once(end).chain(via).chain([start]));
+            // The internal lanes' points, each lane's first point dropped after the first lane
+            // (it repeats the previous lane's end), the ends snapped onto the two lanes' ends:
+            // the junction's outline leaves gaps of a few decimetres that would otherwise be
+            // short segments pointing anywhere.
+            let mut points: Vec<[f32; 2]> = Vec::new();
+            for (k, &v) in c.via.iter().enumerate() {
+                points.extend(net.lanes[v].shape.iter().skip(usize::from(k > 0)).copied());
+            }
+            if points.len() >= 2 {
+                points[0] = end;
+                *points.last_mut().expect("two points") = start;
+            } else {
+                points = vec![end, start];
+            }
+            let path = Polyline::new(points);
             let out = lanes[from].path.at(f32::INFINITY).1;
             let into = lanes[to].path.at(0.0).1;
+            if wrap(into - out).abs() > U_TURN {
+                continue;
+            }
             lanes[from].turns.push(Turn {
                 to,
                 path,
                 angle: wrap(into - out),
             });
         }
-        DriveGraph { lanes }
+        contract_stubs(lanes)
     }
 
     /// Which lanes a vehicle can drive on from for ever, choosing only turns into such lanes:
@@ -242,7 +321,7 @@ mod tests {
             .iter()
             .all(|l| l.class == RoadClass::Local));
         let town07 = graph("Town07");
-        assert!(count(&town07, RoadClass::Rural) > 100 && count(&town07, RoadClass::Local) == 0);
+        assert!(count(&town07, RoadClass::Rural) > 50 && count(&town07, RoadClass::Local) == 0);
     }
 
     #[test]
