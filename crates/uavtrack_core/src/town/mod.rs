@@ -11,6 +11,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 mod build;
+pub mod carla;
 pub mod drive;
 pub mod lots;
 pub mod network;
