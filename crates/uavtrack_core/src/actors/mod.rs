@@ -7,7 +7,9 @@
 use crate::colors::{color_name, BICYCLE_PAINTS, CAR_PAINTS, MOTORCYCLE_PAINTS};
 use crate::geometry::{Pose4, Vec3};
 use crate::rng::Rng;
+use crate::town::carla::NetworkRoads;
 use crate::town::Town;
+use lane_motion::LaneMotion;
 use motion::{
     choose_next_edge, cruise_speed, drive, leader_gap, pedestrian_xy_yaw, seg_len, vehicle_xy_yaw,
     walk, Footprint,
@@ -238,7 +240,10 @@ pub fn sample_pedestrian_attributes(rng: &mut Rng) -> Attributes {
 
 #[derive(Clone, Debug)]
 pub enum Motion {
+    /// On the procedural grid.
     Vehicle(VehicleMotion),
+    /// On a CARLA town's lane graph.
+    Lane(LaneMotion),
     Pedestrian(PedestrianMotion),
     /// Does not move (hand-made scenes, tests).
     Parked,
@@ -321,6 +326,52 @@ impl Actors {
     /// Spawns the episode's vehicles and pedestrians (deterministic in `rng`).
     pub fn spawn(town: &Town, rng: &mut Rng) -> Actors {
         let mut list = Vec::with_capacity(N_VEHICLES + N_PEDESTRIANS);
+        match &town.network {
+            Some(roads) => Self::spawn_lane_vehicles(roads, rng, &mut list),
+            None => Self::spawn_grid_vehicles(town, rng, &mut list),
+        }
+        Self::spawn_pedestrians(town, rng, list)
+    }
+
+    /// Vehicles on a CARLA town's lane graph: on lanes that never lead into a dead end,
+    /// weighted by length, at least 12 m apart.
+    fn spawn_lane_vehicles(roads: &NetworkRoads, rng: &mut Rng, list: &mut Vec<Actor>) {
+        let g = &roads.drive;
+        let lengths: Vec<f32> = g
+            .lanes
+            .iter()
+            .zip(&roads.endless)
+            .map(|(l, &e)| {
+                if e && l.path.length() > 5.0 {
+                    l.path.length()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut tries = 0;
+        while list.len() < N_VEHICLES && tries < 10_000 {
+            tries += 1;
+            let lane = rng.weighted(&lengths);
+            let s = rng.range(2.0, lengths[lane] - 2.0);
+            let (p, _) = g.lanes[lane].path.at(s);
+            let p = Vec3::new(p[0], p[1], 0.0);
+            if list
+                .iter()
+                .any(|a: &Actor| (a.pose.position() - p).length() < 12.0)
+            {
+                continue;
+            }
+            let attrs = sample_vehicle_attributes(rng);
+            let motion = LaneMotion::start(g, &roads.endless, lane, s, rng);
+            let mut actor = Self::make(attrs, Motion::Lane(motion));
+            // placed now, so that the next vehicle keeps its distance from this one
+            actor.pose = Pose4::new(p.x, p.y, actor.half.z, 0.0);
+            list.push(actor);
+        }
+    }
+
+    fn spawn_grid_vehicles(town: &Town, rng: &mut Rng, list: &mut Vec<Actor>) {
         let lengths: Vec<f32> = (0..town.lane_edges.len())
             .map(|e| town.edge_length(e))
             .collect();
@@ -353,6 +404,9 @@ impl Actors {
             };
             list.push(Self::make(attrs, Motion::Vehicle(motion)));
         }
+    }
+
+    fn spawn_pedestrians(town: &Town, rng: &mut Rng, mut list: Vec<Actor>) -> Actors {
         let walk = &town.walk;
         let walk_edges: Vec<(usize, usize)> = (0..walk.nodes.len())
             .flat_map(|a| {
@@ -389,11 +443,19 @@ impl Actors {
         }
         // Vehicles start at their cruise speed so that nothing is parked at t = 0.
         for a in actors.list.iter_mut() {
-            if let Motion::Vehicle(v) = &mut a.motion {
-                v.speed = cruise_speed(town, v, &a.attrs);
-                let (s, c) = a.pose.yaw.sin_cos();
-                a.velocity = Vec3::new(c * v.speed, s * v.speed, 0.0);
-            }
+            let speed = match (&mut a.motion, &town.network) {
+                (Motion::Vehicle(v), _) => {
+                    v.speed = cruise_speed(town, v, &a.attrs);
+                    v.speed
+                }
+                (Motion::Lane(m), Some(roads)) => {
+                    m.speed = m.cruise(&roads.drive, a.attrs.kind == ActorKind::Bicycle);
+                    m.speed
+                }
+                _ => continue,
+            };
+            let (s, c) = a.pose.yaw.sin_cos();
+            a.velocity = Vec3::new(c * speed, s * speed, 0.0);
         }
         actors
     }
@@ -434,6 +496,10 @@ impl Actors {
         let a = &mut self.list[i];
         let (x, y, yaw) = match &a.motion {
             Motion::Vehicle(v) => vehicle_xy_yaw(town, v),
+            Motion::Lane(m) => match &town.network {
+                Some(roads) => m.pose(&roads.drive),
+                None => return,
+            },
             Motion::Pedestrian(p) => pedestrian_xy_yaw(town, p, a.pose.yaw),
             Motion::Parked => return,
         };
@@ -478,6 +544,13 @@ impl Actors {
                     let gap = leader_gap(i, &snapshot);
                     drive(town, v, &a.attrs, gap, dt, rng);
                 }
+                Motion::Lane(m) => {
+                    if let Some(roads) = &town.network {
+                        let gap = leader_gap(i, &snapshot);
+                        let bicycle = a.attrs.kind == ActorKind::Bicycle;
+                        m.drive(&roads.drive, &roads.endless, bicycle, gap, dt, rng);
+                    }
+                }
                 Motion::Pedestrian(p) => walk(town, p, dt, rng),
                 Motion::Parked => {}
             }
@@ -497,6 +570,25 @@ mod tests {
         let mut rng = Rng::new(seed);
         let actors = Actors::spawn(&town, &mut rng);
         (town, actors)
+    }
+
+    #[test]
+    fn actors_drive_and_walk_a_town_built_from_carla_s_network() {
+        let town = crate::town::carla::build("Town05").unwrap();
+        let mut rng = Rng::new(5);
+        let mut actors = Actors::spawn(&town, &mut rng);
+        assert_eq!(actors.list.len(), N_VEHICLES + N_PEDESTRIANS);
+        let start: Vec<Vec3> = actors.list.iter().map(|a| a.pose.position()).collect();
+        for _ in 0..400 {
+            actors.tick(&town, 0.05, &mut rng);
+        }
+        for (a, p0) in actors.list.iter().zip(&start) {
+            let moved = (a.pose.position() - *p0).length();
+            assert!(a.pose.x.is_finite() && a.pose.yaw.is_finite());
+            // 20 s: vehicles cover tens of metres (or wait behind others), walkers some
+            let least = if a.is_vehicle() { 5.0 } else { 1.0 };
+            assert!(moved > least, "{:?} moved {moved:.1} m", a.attrs.kind);
+        }
     }
 
     #[test]

@@ -47,7 +47,7 @@ const MARGIN: f32 = 40.0;
 
 /// Builds town `name` from CARLA's network: its roads, then the sidewalks, the walk graph,
 /// the buildings and the street furniture in the town's style.
-pub fn build(name: &str) -> Result<(Town, NetworkRoads)> {
+pub fn build(name: &str) -> Result<Town> {
     let style = town_style(name)?;
     let net = RoadNetwork::parse(network_xml(name)?)?;
     let drive = DriveGraph::new(&net, style.inner == RoadClass::Rural);
@@ -60,7 +60,7 @@ pub fn build(name: &str) -> Result<(Town, NetworkRoads)> {
     let [x0, y0, x1, y1] = net.bounds;
     let bounds = [x0 - MARGIN, y0 - MARGIN, x1 + MARGIN, y1 + MARGIN];
     let scene = StaticScene::build(&buildings, &obstacles, bounds);
-    let town = Town {
+    Ok(Town {
         name: name.to_string(),
         style,
         nodes: Vec::new(),
@@ -75,16 +75,13 @@ pub fn build(name: &str) -> Result<(Town, NetworkRoads)> {
         walk,
         bounds,
         scene,
-    };
-    Ok((
-        town,
-        NetworkRoads {
+        network: Some(NetworkRoads {
             net,
             drive,
             endless,
             sidewalks: walks,
-        },
-    ))
+        }),
+    })
 }
 
 #[cfg(test)]
@@ -95,8 +92,8 @@ mod tests {
     #[test]
     fn every_town_builds_from_its_network_the_same_each_time() {
         for name in ALL_TOWNS {
-            let (a, roads) = build(name).unwrap();
-            let (b, _) = build(name).unwrap();
+            let (a, b) = (build(name).unwrap(), build(name).unwrap());
+            let roads = a.network.as_ref().expect("built from the network");
             assert_eq!(a.buildings.len(), b.buildings.len(), "{name}");
             assert!(a
                 .buildings

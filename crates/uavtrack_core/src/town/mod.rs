@@ -325,6 +325,8 @@ pub struct Town {
     /// (min_x, min_y, max_x, max_y)
     pub bounds: [f32; 4],
     pub scene: StaticScene,
+    /// CARLA's roads, for a town built from its network (the grid's fields are then empty).
+    pub network: Option<carla::NetworkRoads>,
 }
 
 fn cumulative(rng: &mut Rng, n: usize, block: (f32, f32)) -> Vec<f32> {
@@ -459,6 +461,7 @@ impl Town {
             walk,
             bounds,
             scene,
+            network: None,
         })
     }
 
@@ -500,6 +503,7 @@ impl Town {
             walk: WalkGraph::default(),
             bounds,
             scene,
+            network: None,
         }
     }
 
