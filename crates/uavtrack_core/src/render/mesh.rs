@@ -39,7 +39,7 @@ pub(super) fn rgb(c: [u8; 3]) -> [f32; 3] {
 }
 
 impl Mesh {
-    fn tri(&mut self, a: Vec3, b: Vec3, c: Vec3, color: [f32; 3], id: u32, flags: u8) {
+    pub(super) fn tri(&mut self, a: Vec3, b: Vec3, c: Vec3, color: [f32; 3], id: u32, flags: u8) {
         let n = (b - a).cross(c - a);
         let len = n.length();
         if len < 1e-9 {
@@ -152,11 +152,11 @@ pub struct StaticMesh {
 
 const CHUNK: f32 = 40.0;
 
-const ASPHALT: [f32; 3] = [0.22, 0.22, 0.24];
-const HIGHWAY: [f32; 3] = [0.25, 0.25, 0.27];
-const SIDEWALK: [f32; 3] = [0.58, 0.56, 0.53];
-const MARKING: [f32; 3] = [0.92, 0.92, 0.88];
-const YELLOW_LINE: [f32; 3] = [0.9, 0.75, 0.2];
+pub(super) const ASPHALT: [f32; 3] = [0.22, 0.22, 0.24];
+pub(super) const HIGHWAY: [f32; 3] = [0.25, 0.25, 0.27];
+pub(super) const SIDEWALK: [f32; 3] = [0.58, 0.56, 0.53];
+pub(super) const MARKING: [f32; 3] = [0.92, 0.92, 0.88];
+pub(super) const YELLOW_LINE: [f32; 3] = [0.9, 0.75, 0.2];
 const TRUNK: [f32; 3] = [0.35, 0.25, 0.16];
 const POLE: [f32; 3] = [0.35, 0.36, 0.38];
 
@@ -166,7 +166,10 @@ impl StaticMesh {
     pub fn build(town: &Town) -> Self {
         let mut all = Mesh::default();
         let mut lamps = Vec::new();
-        roads_and_markings(town, &mut all);
+        match &town.network {
+            Some(roads) => super::network_mesh::network_ground(roads, &town.walk, &mut all),
+            None => roads_and_markings(town, &mut all),
+        }
         buildings(town, &mut all);
         for o in &town.obstacles {
             let base = Pose4::new(o.position[0], o.position[1], 0.0, 0.0);

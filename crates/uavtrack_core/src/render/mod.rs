@@ -8,6 +8,7 @@
 mod figures;
 pub mod light;
 pub mod mesh;
+mod network_mesh;
 pub mod raster;
 
 use crate::actors::Actor;
