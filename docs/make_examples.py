@@ -57,16 +57,23 @@ EXAMPLES = [
 
 
 def find_spec(
-    town: str, seed: int, target: str, distance: str, kind: str | None, candidates: int = 8
+    town: str,
+    seed: int,
+    target: str,
+    distance: str,
+    kind: str | None,
+    candidates: int = 8,
+    roads: str | None = None,
 ) -> dict:
     """The spec whose target of `kind` (car, bicycle, child, ...) shows best.
 
     Of the first `candidates` specs from `seed` with such a target, the one whose target covers
     the most pixels of the native frame: a reader should find the target from the instruction.
+    `roads` is the protocol's road source (its default if None).
     """
     found = []
     for s in range(seed, seed + 400):
-        spec = uavtrack.sample_spec(town, s, target, distance, generic_phrase=0.0)
+        spec = uavtrack.sample_spec(town, s, target, distance, generic_phrase=0.0, roads=roads)
         phrase = spec["phrase"]
         if kind is None or kind in phrase or (kind == "car" and phrase.endswith("vehicle")):
             world = _core.World(json.dumps(spec))

@@ -77,6 +77,25 @@ def test_presets_and_readings():
     assert "Protocol custom: FOV box" in describe(custom)
 
 
+def test_the_roads_source_is_a_reading_with_the_old_towns_for_old_specs():
+    assert preset("default")["roads"] == preset("strict")["roads"] == "procedural"
+    carla = resolve_protocol("default", roads="carla")
+    # Not one of the paper's readings: the preset's name stays, the description says it.
+    assert protocol_label(carla) == "default"
+    assert describe(carla).endswith("carla roads (docs/PROTOCOL.md).")
+    # A protocol recorded before the field existed was drawn on the procedural towns.
+    recorded = {k: v for k, v in carla.items() if k != "roads"}
+    assert resolve_protocol(recorded)["roads"] == "procedural"
+    specs = [
+        uavtrack.sample_spec("Town05", 3, "vehicle", "far", protocol=p) for p in (carla, "default")
+    ]
+    assert [s["protocol"]["roads"] for s in specs] == ["carla", "procedural"]
+    poses = [_core.World(json.dumps(s)).actor_state()["poses"] for s in specs]
+    assert not np.allclose(*poses), "other roads, other actors"
+    with pytest.raises(InvalidParameterError, match="expected one of carla, procedural"):
+        resolve_protocol("default", roads="osm")
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [

@@ -2,31 +2,47 @@ import numpy as np
 import pytest
 
 import uavtrack
-from uavtrack.errors import UnknownTownError
+from uavtrack.errors import InvalidParameterError, UnknownTownError
 
 
 def test_town_geometry_arrays():
-    t = uavtrack.Town("Town04")
-    assert t.name == "Town04" and not t.seen
+    t = uavtrack.Town("Town04", roads="carla")
+    assert t.name == "Town04" and not t.seen and t.roads_source == "carla"
     x0, y0, x1, y1 = t.bounds
     assert x1 > x0 and y1 > y0
-    roads, buildings, obstacles = t.roads(), t.buildings(), t.obstacles()
-    assert roads.shape[1] == 8 and buildings.shape[1] == 9 and obstacles.shape[1] == 6
-    assert (roads[:, 7] == 2).any(), "Town04 has a highway loop"
+    buildings, obstacles = t.buildings(), t.obstacles()
+    assert buildings.shape[1] == 9 and obstacles.shape[1] == 6
     assert (buildings[:, 5] > 0).all()
     assert t.collider_count() >= 1 + len(buildings) + len(obstacles)
-    assert t.crossings().shape[1] == 4 and len(t.nodes()) == 16
+    paths, classes = t.lanes()
+    assert len(paths) == len(classes) > 100 and all(p.shape[1] == 2 for p in paths)
+    assert (classes == 2).any(), "Town04 has a highway loop"
+    inside = np.concatenate(paths)
+    assert ((inside >= [x0, y0]) & (inside <= [x1, y1])).all(), "lanes lie within the bounds"
+    # CARLA's towns have no grid: its roads and crossings are the procedural source's arrays.
+    assert t.roads().shape == (0, 8) and len(t.nodes()) > 16
     with pytest.raises(UnknownTownError):
-        uavtrack.Town("Springfield")
+        uavtrack.Town("Springfield", roads="carla")
 
 
-def test_towns_have_distinct_character():
-    heights = {n: uavtrack.Town(n).buildings()[:, 5].mean() * 2 for n in uavtrack.ALL_TOWNS}
+def test_the_procedural_grid_is_still_there():
+    t = uavtrack.Town("Town04")
+    assert t.roads_source == "procedural", "the presets' source for now"
+    roads = t.roads()
+    assert roads.shape[1] == 8 and (roads[:, 7] == 2).any(), "a highway ring"
+    assert t.crossings().shape[1] == 4 and len(t.nodes()) == 16
+    paths, classes = t.lanes()
+    assert all(p.shape == (2, 2) for p in paths) and (classes == 2).any()
+    with pytest.raises(InvalidParameterError, match="expected one of carla, procedural"):
+        uavtrack.Town("Town04", roads="osm")
+
+
+@pytest.mark.parametrize("roads", ["carla", "procedural"])
+def test_towns_have_distinct_character(roads):
+    towns = {n: uavtrack.Town(n, roads=roads) for n in uavtrack.ALL_TOWNS}
+    heights = {n: t.buildings()[:, 5].mean() * 2 for n, t in towns.items()}
     assert heights["Town10HD"] > 2 * heights["Town07"]
-    sizes = {
-        n: np.ptp(np.array(uavtrack.Town(n).bounds).reshape(2, 2), axis=0).prod()
-        for n in uavtrack.ALL_TOWNS
-    }
+    sizes = {n: np.ptp(np.array(t.bounds).reshape(2, 2), axis=0).prod() for n, t in towns.items()}
     assert sizes["Town02"] < sizes["Town06"]
 
 

@@ -77,6 +77,11 @@ def _protocol_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--state", choices=CHOICES["state"], help="S_t per control step or tick")
     g.add_argument("--horizon", type=int, help="steps of a successful episode (paper: 500)")
     g.add_argument("--tolerance", type=int, help="untracked steps that are fatal (paper: 15)")
+    g.add_argument(
+        "--roads",
+        choices=CHOICES["roads"],
+        help="the towns' roads: the procedural grid (default for now) or CARLA's road networks",
+    )
 
 
 def _ray_arg(p: argparse.ArgumentParser, what: str) -> None:
@@ -105,7 +110,10 @@ def _d_min(text: str) -> str | float:
 
 def _protocol(args: argparse.Namespace) -> dict[str, Any]:
     """The protocol that the command line asks for."""
-    fields = ("fov", "d_min", "start", "distractors", "collisions", "state", "horizon", "tolerance")
+    fields = (
+        *("fov", "d_min", "start", "distractors", "collisions", "state", "horizon", "tolerance"),
+        "roads",
+    )
     return resolve_protocol(args.protocol, **{f: getattr(args, f) for f in fields})
 
 
@@ -190,16 +198,21 @@ def cmd_collect(args: argparse.Namespace) -> int:
 
 def cmd_towns(args: argparse.Namespace) -> int:
     """Lists the towns with their size and content."""
+    import numpy as np
+
     from . import Town
 
-    print(f"{'town':9} {'split':7} {'size (m)':>13} {'roads':>6} {'buildings':>9} {'obstacles':>9}")
+    head = f"{'town':9} {'split':7} {'size (m)':>13} {'lanes (km)':>10}"
+    print(f"{head} {'buildings':>9} {'obstacles':>9}")
     for name in resolve_towns("all"):
-        t = Town(name)
+        t = Town(name, roads=args.roads)
         b = t.bounds
         split = "seen" if t.seen else "unseen"
         size = f"{b[2] - b[0]:.0f} x {b[3] - b[1]:.0f}"
+        paths, _classes = t.lanes()
+        km = sum(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) for p in paths) / 1000
         print(
-            f"{name:9} {split:7} {size:>13} {len(t.roads()):>6} {len(t.buildings()):>9} "
+            f"{name:9} {split:7} {size:>13} {km:>10.1f} {len(t.buildings()):>9} "
             f"{len(t.obstacles()):>9}"
         )
     return EXIT_OK
@@ -212,7 +225,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from . import _core
     from .specs import sample_spec
 
-    spec = sample_spec(args.town, args.seed, args.target, args.distance)
+    spec = sample_spec(args.town, args.seed, args.target, args.distance, roads=args.roads)
     if args.sun_altitude is not None:
         spec["weather"]["sun_altitude_angle"] = args.sun_altitude
     for key in ("fog_density", "precipitation"):
@@ -420,6 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--native", action="store_true", help="800x600 instead of the 224x224 frame")
     v.add_argument("--antialias", action="store_true", help="2x2 supersampling")
     v.add_argument("--topdown", action="store_true", help="a top-down map of the town instead")
+    v.add_argument("--roads", choices=CHOICES["roads"], help="road source (the protocol's default)")
     v.add_argument("--size", type=int, default=1024, help="side of the top-down map in pixels")
     v.add_argument("--sun-altitude", type=float, help="override the sampled sun altitude (deg)")
     v.add_argument("--fog-density", dest="fog_density", type=float, help="override fog (0-30)")
@@ -514,6 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=cmd_collect)
 
     t = sub.add_parser("towns", help="list the towns")
+    t.add_argument("--roads", choices=CHOICES["roads"], help="road source (the protocol's default)")
     t.set_defaults(func=cmd_towns)
 
     tr = sub.add_parser("train", help="train the reference model from a config (needs [train])")

@@ -4,8 +4,8 @@ The constants are defined once, in the Rust core (``crates/uavtrack_core/src/pro
 each citing the paper), and read from it here. A *protocol* is a plain dict of the readings
 that change which episodes are drawn or how they are scored (field of view rule, distance
 floors, start-table reading, distractors, collisions, state, tolerance, horizon, altitude
-floor); every episode spec carries one, and every run records it. ``docs/PROTOCOL.md`` sets
-each reading beside the paper's words.
+floor, and where the towns' roads come from); every episode spec carries one, and every run
+records it. ``docs/PROTOCOL.md`` sets each reading beside the paper's words.
 
 Presets: ``"default"`` and ``"strict"`` (the whole box in view, banded distance windows,
 collisions as failures). Single readings can be changed on top of a preset::
@@ -47,6 +47,8 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "distractors": ("random", "distinct"),
     "collisions": ("untracked", "fail"),
     "state": ("control-step", "tick"),
+    # CARLA's road networks (the paper's towns) or the procedural grid of the specs before them.
+    "roads": ("carla", "procedural"),
 }
 # The start-table readings by name (``--start``).
 START_READINGS = {
@@ -90,7 +92,8 @@ def resolve_protocol(protocol: str | Mapping[str, Any] | None = None, **override
             category, "nested" or "banded"), ``start`` ("metres" / "legacy"), ``distractors``
             ("random" / "distinct"), ``lookalike_keep``, ``generic_phrase``, ``collisions``
             ("untracked" / "fail"), ``state`` ("control-step" / "tick"), ``tolerance``,
-            ``horizon``, ``min_altitude``. None leaves a field as the preset has it.
+            ``horizon``, ``min_altitude``, ``roads`` ("carla" / "procedural"). None leaves a
+            field as the preset has it.
 
     Raises:
         InvalidParameterError: an unknown preset, field or value.
@@ -98,7 +101,9 @@ def resolve_protocol(protocol: str | Mapping[str, Any] | None = None, **override
     if protocol is None or isinstance(protocol, str):
         out = preset(protocol or "default")
     elif isinstance(protocol, Mapping):
-        out = json.loads(json.dumps(dict(protocol)))
+        # Normalised by the core: a protocol recorded before a field existed gets the value
+        # its episodes were drawn with (the procedural roads for one without "roads").
+        out = json.loads(_core.validate_protocol(json.dumps(dict(protocol)))[0])
     else:
         raise InvalidParameterError(
             f"invalid protocol {protocol!r}; expected one of {', '.join(PRESETS)} or a dict"
@@ -154,5 +159,6 @@ def describe(protocol: Mapping[str, Any]) -> str:
         f"Protocol {protocol_label(protocol)}: FOV {protocol['fov']}, {windows}, {start_text}, "
         f"{protocol['distractors']} distractors, collisions {protocol['collisions']}, "
         f"S_t per {protocol['state']}, tolerance {protocol['tolerance']}, "
-        f"horizon {protocol['horizon']} (docs/PROTOCOL.md)."
+        f"horizon {protocol['horizon']}, {protocol.get('roads', 'procedural')} roads "
+        "(docs/PROTOCOL.md)."
     )

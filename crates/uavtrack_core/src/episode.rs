@@ -290,7 +290,7 @@ impl EpisodeSpec {
                 ));
             }
         }
-        let town = Town::get(town_name)?;
+        let town = Town::get(town_name, protocol.roads)?;
         let mut rng = Rng::stream(seed, "sampler");
         let base = Actors::spawn(&town, &mut Rng::stream(seed, "actors"));
         let wanted = |i: usize| match phrase {
@@ -452,7 +452,7 @@ mod tests {
                 for d in DistanceCategory::ALL {
                     let seed = 100 + k as u64;
                     let spec = EpisodeSpec::sample(town, seed, tt, d, &opts).unwrap();
-                    let t = Town::get(town).unwrap();
+                    let t = Town::get(town, opts.roads).unwrap();
                     let actors = episode_actors(&t, seed, spec.target, &spec.protocol);
                     let target = &actors.list[spec.target];
                     assert_eq!(target.attrs.kind.target_type(), tt);

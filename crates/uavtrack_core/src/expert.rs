@@ -677,7 +677,7 @@ mod tests {
 
     #[test]
     fn summed_repulsion_is_capped() {
-        let town = Town::get("Town05").unwrap();
+        let town = Town::get("Town05", crate::town::RoadSource::Procedural).unwrap();
         let radius = UavLimits::default().radius;
         // 3 m over a road where no static geometry is within the APF's reach, so that only
         // the cars push.

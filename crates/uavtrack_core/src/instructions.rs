@@ -130,7 +130,7 @@ mod tests {
     #[test]
     fn a_target_phrase_can_be_asked_for() {
         let opts = Protocol::default();
-        let town = Town::get("Town05").unwrap();
+        let town = Town::get("Town05", opts.roads).unwrap();
         let (vehicle, suitable) = (TargetType::Vehicle, DistanceCategory::Suitable);
         let mut found = 0;
         for seed in 0..40 {

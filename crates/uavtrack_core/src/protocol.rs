@@ -8,6 +8,7 @@
 use crate::actors::TargetType;
 use crate::error::{invalid, Result};
 use crate::scoring::DistanceCategory;
+use crate::town::RoadSource;
 use serde::{Deserialize, Serialize};
 
 // ---------------------------------------------------------------------------------------------
@@ -332,6 +333,10 @@ pub struct Protocol {
     pub horizon: u32,
     /// The flight controller's altitude floor for the UAV centre, metres.
     pub min_altitude: f32,
+    /// Where the towns' roads come from: CARLA's networks, as the paper's towns have them, or
+    /// the procedural grid (the presets' source for now, and that of a spec without the field).
+    #[serde(default = "RoadSource::before_carla")]
+    pub roads: RoadSource,
 }
 
 impl Default for Protocol {
@@ -360,6 +365,7 @@ impl Protocol {
             tolerance: TOLERANCE_STEPS,
             horizon: HORIZON_STEPS,
             min_altitude: MIN_ALTITUDE_M,
+            roads: RoadSource::default(),
         };
         match name {
             "default" => Ok(default),
@@ -377,11 +383,19 @@ impl Protocol {
         }
     }
 
-    /// The preset this protocol equals, or "custom".
+    /// The preset this protocol equals, or "custom". The road source is not part of a preset's
+    /// readings of the paper: the procedural towns under the default readings are "default".
     pub fn label(&self) -> &'static str {
         Self::PRESETS
             .iter()
-            .find(|n| Self::preset(n).is_ok_and(|p| p == *self))
+            .find(|n| {
+                Self::preset(n).is_ok_and(|p| {
+                    p == Self {
+                        roads: p.roads,
+                        ..*self
+                    }
+                })
+            })
             .copied()
             .unwrap_or("custom")
     }
@@ -501,5 +515,29 @@ mod tests {
         assert!(text.contains("\"fov\":\"box\""), "{text}");
         let back: Protocol = serde_json::from_str(&text).unwrap();
         assert_eq!(back, p);
+    }
+
+    #[test]
+    fn a_protocol_recorded_before_the_roads_field_reads_as_the_procedural_towns() {
+        let carla = Protocol {
+            roads: RoadSource::Carla,
+            ..Protocol::default()
+        };
+        assert_eq!(
+            carla.label(),
+            "default",
+            "the roads are not a preset's reading"
+        );
+        let mut json: serde_json::Value = serde_json::from_str(&carla.to_json()).unwrap();
+        json.as_object_mut().unwrap().remove("roads");
+        let old = Protocol::from_json(&json.to_string()).unwrap();
+        assert_eq!(old.roads, RoadSource::Procedural);
+        assert_eq!(
+            Protocol {
+                roads: carla.roads,
+                ..old
+            },
+            carla
+        );
     }
 }

@@ -227,7 +227,7 @@ mod tests {
 
     #[test]
     fn bvh_agrees_with_brute_force() {
-        let town = Town::get("Town10HD").unwrap();
+        let town = Town::get("Town10HD", crate::town::RoadSource::Carla).unwrap();
         let mut rng = Rng::new(17);
         let b = town.bounds;
         let mut hits = 0;

@@ -139,7 +139,7 @@ impl World {
     pub fn new(spec: EpisodeSpec, config: WorldConfig) -> Result<Self> {
         spec.validate()?;
         config.validate()?;
-        let town = Town::get(&spec.town)?;
+        let town = Town::get(&spec.town, spec.protocol.roads)?;
         let actors = episode_actors(&town, spec.seed, spec.target, &spec.protocol);
         let target = &actors.list[spec.target];
         let start = spec.offset.anchor(&spec.protocol.start, target);

@@ -16,7 +16,7 @@ use uavtrack_core::protocol::{
 use uavtrack_core::render::{solo_coverage, Frame, RenderOptions};
 use uavtrack_core::rng::Rng;
 use uavtrack_core::scoring::{DistanceCategory, Termination};
-use uavtrack_core::town::{Building, Town};
+use uavtrack_core::town::{Building, RoadSource, Town};
 use uavtrack_core::uav::CollisionKind;
 use uavtrack_core::world::{Chunk, StepOutput, World, WorldConfig, CHUNK_LEN};
 
@@ -348,7 +348,7 @@ fn a_wall_hides_the_target() {
 /// A car of a real town, spawned on its lane with nothing ahead of it for 30 m and 25 m of lane
 /// left: (town, actors, its index, the UAV's hover pose 8 m ahead of it on its lane, facing it).
 fn car_heading_for_a_hovering_uav() -> (Arc<Town>, Actors, usize, Pose4) {
-    let town = Town::get("Town05").unwrap();
+    let town = Town::get("Town05", RoadSource::Procedural).unwrap();
     for seed in 0..20 {
         let actors = Actors::spawn(&town, &mut Rng::new(seed));
         for (i, a) in actors.list.iter().enumerate() {

@@ -1,14 +1,25 @@
 //! `uavtrack._core.Town`: a town's static geometry, for plots and renderers.
 
+use crate::errors::IntoPyResult;
 use crate::gil::enter_core;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use std::sync::Arc;
-use uavtrack_core::town::{ObstacleKind, RoadClass, Town};
+use uavtrack_core::town::{ObstacleKind, RoadClass, RoadSource, Town};
 
 #[pyclass(name = "Town", module = "uavtrack._core", frozen)]
 pub struct PyTown {
     inner: Arc<Town>,
+}
+
+/// A road class as the arrays code it.
+fn class_code(class: RoadClass) -> f32 {
+    match class {
+        RoadClass::Local => 0.0,
+        RoadClass::Arterial => 1.0,
+        RoadClass::Highway => 2.0,
+        RoadClass::Rural => 3.0,
+    }
 }
 
 fn rows<'py>(py: Python<'py>, data: Vec<f32>, cols: usize) -> PyResult<Bound<'py, PyArray2<f32>>> {
@@ -19,15 +30,25 @@ fn rows<'py>(py: Python<'py>, data: Vec<f32>, cols: usize) -> PyResult<Bound<'py
 #[pymethods]
 impl PyTown {
     #[new]
-    fn new(py: Python<'_>, name: &str) -> PyResult<Self> {
+    #[pyo3(signature = (name, roads = None))]
+    fn new(py: Python<'_>, name: &str, roads: Option<&str>) -> PyResult<Self> {
+        let source = roads
+            .map_or(Ok(RoadSource::default()), RoadSource::parse)
+            .py_err(py)?;
         Ok(Self {
-            inner: enter_core(py, || Town::get(name))?,
+            inner: enter_core(py, || Town::get(name, source))?,
         })
     }
 
     #[getter]
     fn name(&self) -> &str {
         &self.inner.name
+    }
+
+    /// Where the roads come from: "carla" or "procedural".
+    #[getter]
+    fn roads_source(&self) -> &'static str {
+        self.inner.source().as_str()
     }
 
     #[getter]
@@ -42,13 +63,38 @@ impl PyTown {
         (b[0], b[1], b[2], b[3])
     }
 
-    /// Intersections, float32 [N, 2].
+    /// Junction centres, float32 [N, 2]: the grid's intersections or CARLA's junctions.
     fn nodes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        rows(py, self.inner.nodes.iter().flatten().copied().collect(), 2)
+        rows(
+            py,
+            self.inner
+                .junction_centres()
+                .into_iter()
+                .flatten()
+                .collect(),
+            2,
+        )
     }
 
-    /// Roads, float32 [N, 8]: ax, ay, bx, by, half_width, sidewalk, lanes_per_dir, class
-    /// (0 local, 1 arterial, 2 highway, 3 rural).
+    /// Driving lanes' centre lines: a list of float32 [K, 2] polylines, and their road classes,
+    /// float32 [L] (0 local, 1 arterial, 2 highway, 3 rural).
+    #[allow(clippy::type_complexity)]
+    fn lanes<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Vec<Bound<'py, PyArray2<f32>>>, Bound<'py, PyArray1<f32>>)> {
+        let lines = self.inner.lane_lines();
+        let classes = lines.iter().map(|(_, c)| class_code(*c)).collect();
+        let paths = lines
+            .into_iter()
+            .map(|(points, _)| rows(py, points.into_iter().flatten().collect(), 2))
+            .collect::<PyResult<_>>()?;
+        Ok((paths, PyArray1::from_vec(py, classes)))
+    }
+
+    /// The procedural grid's roads, float32 [N, 8]: ax, ay, bx, by, half_width, sidewalk,
+    /// lanes_per_dir, class (0 local, 1 arterial, 2 highway, 3 rural); none in CARLA's towns
+    /// (see `lanes`).
     fn roads<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let t = &self.inner;
         let data = t
@@ -56,12 +102,6 @@ impl PyTown {
             .iter()
             .flat_map(|r| {
                 let (a, b) = (t.nodes[r.a], t.nodes[r.b]);
-                let class = match r.class {
-                    RoadClass::Local => 0.0,
-                    RoadClass::Arterial => 1.0,
-                    RoadClass::Highway => 2.0,
-                    RoadClass::Rural => 3.0,
-                };
                 [
                     a[0],
                     a[1],
@@ -70,7 +110,7 @@ impl PyTown {
                     r.half_width,
                     r.sidewalk,
                     r.lanes_per_dir as f32,
-                    class,
+                    class_code(r.class),
                 ]
             })
             .collect();
@@ -125,7 +165,8 @@ impl PyTown {
         rows(py, data, 6)
     }
 
-    /// Zebra crossings, float32 [N, 4]: centre x, y, half extents x, y.
+    /// The procedural grid's zebra crossings, float32 [N, 4]: centre x, y, half extents x, y
+    /// (CARLA's towns draw theirs along the walk graph's crossing links).
     fn crossings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         rows(
             py,
@@ -145,9 +186,10 @@ impl PyTown {
 
     fn __repr__(&self) -> String {
         format!(
-            "Town({:?}, roads={}, buildings={}, obstacles={})",
+            "Town({:?}, roads={:?}, lanes={}, buildings={}, obstacles={})",
             self.inner.name,
-            self.inner.roads.len(),
+            self.inner.source().as_str(),
+            self.inner.lane_lines().len(),
             self.inner.buildings.len(),
             self.inner.obstacles.len()
         )

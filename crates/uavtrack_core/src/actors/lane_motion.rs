@@ -3,6 +3,7 @@
 //! procedural grid's (`motion::drive`): a cruise speed by road class and the driver's temper,
 //! slowing for turns, now and then a stop before a junction, and a gap kept to the car ahead.
 
+use super::motion::{follow_speed, BRAKE, TURN_SPEED};
 use crate::geometry::wrap_angle;
 use crate::rng::Rng;
 use crate::town::drive::DriveGraph;
@@ -10,10 +11,8 @@ use crate::town::drive::DriveGraph;
 /// Turns sharper than this (rad) are taken at [`TURN_SPEED`]; straight on counts double when
 /// a driver picks the next lane.
 const STRAIGHT: f32 = 0.35;
-const TURN_SPEED: f32 = 6.0;
 /// The length of path (m) whose chord gives a vehicle's heading.
 const HEADING_CHORD: f32 = 3.0;
-const BRAKE: f32 = 6.0;
 
 /// A vehicle's place on the lane graph.
 #[derive(Clone, Debug)]
@@ -145,13 +144,7 @@ impl LaneMotion {
                 }
             }
         }
-        // a standstill distance of 3 m and a 1 s headway to whatever is ahead
-        target = target.min((gap - 3.0).max(0.0));
-        self.speed = if target > self.speed {
-            (self.speed + accel * dt).min(target)
-        } else {
-            (self.speed - BRAKE * dt).max(target)
-        };
+        self.speed = follow_speed(self.speed, target, gap, accel, dt);
         let mut ds = self.speed * dt;
         while ds > 0.0 {
             let lane = &g.lanes[self.lane];

@@ -566,7 +566,7 @@ mod tests {
     use super::*;
 
     fn spawn(name: &str, seed: u64) -> (std::sync::Arc<Town>, Actors) {
-        let town = Town::get(name).unwrap();
+        let town = Town::get(name, crate::town::RoadSource::Procedural).unwrap();
         let mut rng = Rng::new(seed);
         let actors = Actors::spawn(&town, &mut rng);
         (town, actors)

@@ -211,6 +211,23 @@ pub(super) fn leader_gap(i: usize, snapshot: &[Footprint]) -> f32 {
     gap
 }
 
+/// Vehicles take sharp turns at this speed (m/s) and brake at [`BRAKE`] (m/s^2), on either
+/// road source.
+pub(super) const TURN_SPEED: f32 = 6.0;
+pub(super) const BRAKE: f32 = 6.0;
+
+/// A vehicle's speed after `dt` toward `target`: accelerating at `accel`, braking at
+/// [`BRAKE`], and never closer than a standstill distance of 3 m and a 1 s headway to whatever
+/// is `gap` metres ahead.
+pub(super) fn follow_speed(speed: f32, target: f32, gap: f32, accel: f32, dt: f32) -> f32 {
+    let target = target.min(((gap - 3.0) / 1.0).max(0.0));
+    if target > speed {
+        (speed + accel * dt).min(target)
+    } else {
+        (speed - BRAKE * dt).max(target)
+    }
+}
+
 pub(super) fn drive(
     town: &Town,
     v: &mut VehicleMotion,
@@ -219,8 +236,6 @@ pub(super) fn drive(
     dt: f32,
     rng: &mut Rng,
 ) {
-    const TURN_SPEED: f32 = 6.0;
-    const BRAKE: f32 = 6.0;
     let accel = if attrs.kind == ActorKind::Bicycle {
         1.5
     } else {
@@ -252,13 +267,7 @@ pub(super) fn drive(
             }
         }
     }
-    // Keep a standstill distance of 3 m and a 1 s headway to whatever is ahead.
-    target = target.min(((gap - 3.0) / 1.0).max(0.0));
-    v.speed = if target > v.speed {
-        (v.speed + accel * dt).min(target)
-    } else {
-        (v.speed - BRAKE * dt).max(target)
-    };
+    v.speed = follow_speed(v.speed, target, gap, accel, dt);
     let mut ds = v.speed * dt;
     while ds > 0.0 {
         if let Some(turn) = &mut v.turn {

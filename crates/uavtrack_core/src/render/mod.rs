@@ -14,7 +14,7 @@ pub mod raster;
 use crate::actors::Actor;
 use crate::episode::Weather;
 use crate::geometry::{CameraModel, CameraPose, Pose4, Rotation3, Vec3};
-use crate::town::Town;
+use crate::town::{RoadSource, Town};
 use figures::actor_mesh;
 use light::Lighting;
 use mesh::{Mesh, StaticMesh, Tri, ALWAYS_LIT, DETAIL, GROUND, LIT_AT_NIGHT, NIGHT_ONLY};
@@ -76,25 +76,26 @@ impl Frame {
     }
 }
 
-/// The static mesh of a town, built once per process.
+/// The static mesh of a town, built once per process (per town and road source).
 pub fn static_mesh(town: &Town) -> Arc<StaticMesh> {
-    type Cache = Mutex<Vec<(String, Arc<StaticMesh>)>>;
+    type Cache = Mutex<Vec<((String, RoadSource), Arc<StaticMesh>)>>;
+    let key = (town.name.clone(), town.source());
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
     if let Some((_, m)) = cache
         .lock()
         .unwrap_or_else(|e| e.into_inner())
         .iter()
-        .find(|(n, _)| *n == town.name)
+        .find(|(k, _)| *k == key)
     {
         return m.clone();
     }
     let mesh = Arc::new(StaticMesh::build(town));
     let mut guard = cache.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((_, m)) = guard.iter().find(|(n, _)| *n == town.name) {
+    if let Some((_, m)) = guard.iter().find(|(k, _)| *k == key) {
         return m.clone();
     }
-    guard.push((town.name.clone(), mesh.clone()));
+    guard.push((key, mesh.clone()));
     mesh
 }
 

@@ -148,6 +148,18 @@ pub(super) fn keep_largest_component(g: &mut WalkGraph) {
     }
 }
 
+/// The facades' palette, in every town of either road source.
+pub(super) const FACADES: [[u8; 3]; 8] = [
+    [196, 180, 150],
+    [170, 120, 95],
+    [150, 150, 155],
+    [210, 205, 190],
+    [120, 110, 100],
+    [185, 160, 130],
+    [95, 105, 120],
+    [200, 190, 170],
+];
+
 pub(super) fn build_buildings(
     rng: &mut Rng,
     xs: &[f32],
@@ -159,16 +171,6 @@ pub(super) fn build_buildings(
     let edge = |c: RoadClass| {
         c.lanes_per_dir() as f32 * c.lane_width() + if c.walkable() { style.sidewalk } else { 2.0 }
     };
-    let palette: [[u8; 3]; 8] = [
-        [196, 180, 150],
-        [170, 120, 95],
-        [150, 150, 155],
-        [210, 205, 190],
-        [120, 110, 100],
-        [185, 160, 130],
-        [95, 105, 120],
-        [200, 190, 170],
-    ];
     let mut out = Vec::new();
     for j in 0..ys.len() - 1 {
         for i in 0..xs.len() - 1 {
@@ -210,7 +212,7 @@ pub(super) fn build_buildings(
                             height * 0.5,
                         ],
                         half: [hw, hh, height * 0.5],
-                        color: *rng.pick(&palette),
+                        color: *rng.pick(&FACADES),
                     });
                 }
             }

@@ -11,7 +11,6 @@ use super::walk::walk_graph;
 use super::{town_style, RoadClass, Town, WalkGraph};
 use crate::error::{CoreError, Result};
 use crate::rng::Rng;
-use crate::scene::StaticScene;
 
 /// CARLA's network of a town, as the core ships it.
 pub fn network_xml(name: &str) -> Result<&'static str> {
@@ -59,28 +58,15 @@ pub fn build(name: &str) -> Result<Town> {
     let obstacles = place_furniture(&mut rng, &net, &walks, &walk, &buildings, &style);
     let [x0, y0, x1, y1] = net.bounds;
     let bounds = [x0 - MARGIN, y0 - MARGIN, x1 + MARGIN, y1 + MARGIN];
-    let scene = StaticScene::build(&buildings, &obstacles, bounds);
     Ok(Town {
-        name: name.to_string(),
-        style,
-        nodes: Vec::new(),
-        node_grid: (0, 0),
-        roads: Vec::new(),
-        lane_edges: Vec::new(),
-        out_edges: Vec::new(),
-        junction_half: Vec::new(),
-        buildings,
-        obstacles,
-        crossings: Vec::new(),
         walk,
-        bounds,
-        scene,
         network: Some(NetworkRoads {
             net,
             drive,
             endless,
             sidewalks: walks,
         }),
+        ..Town::without_grid(name.to_string(), style, buildings, obstacles, bounds)
     })
 }
 

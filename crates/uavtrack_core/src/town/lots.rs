@@ -7,23 +7,12 @@
 //! that runs diagonally a lot gets a smaller square footprint. A lot is left empty where its
 //! box would touch a lane, a junction, a sidewalk, a walk link or another building.
 
-use super::build::tree;
+use super::build::{tree, FACADES};
 use super::network::RoadNetwork;
 use super::sidewalk::{LaneIndex, Sidewalk};
 use super::{Building, Obstacle, ObstacleKind, TownStyle, WalkGraph};
 use crate::rng::Rng;
 
-/// The palette of facades (as the procedural towns').
-const PALETTE: [[u8; 3]; 8] = [
-    [196, 180, 150],
-    [170, 120, 95],
-    [150, 150, 155],
-    [210, 205, 190],
-    [120, 110, 100],
-    [185, 160, 130],
-    [95, 105, 120],
-    [200, 190, 170],
-];
 /// Lot depth behind the setback (m).
 const DEPTH: (f32, f32) = (10.0, 22.0);
 /// Free space kept around a building (m).
@@ -111,7 +100,7 @@ pub fn place_buildings(
             let b = Building {
                 center: [centre[0], centre[1], 0.5 * height],
                 half: [half_xy[0], half_xy[1], 0.5 * height],
-                color: *rng.pick(&PALETTE),
+                color: *rng.pick(&FACADES),
             };
             if !footprint_blocked(&index, &b) && !out.iter().any(|o| overlaps(o, &b)) {
                 out.push(b);

@@ -1,11 +1,14 @@
-//! The eight procedural towns: a road grid with lanes, intersections, sidewalks and crossings,
-//! buildings and street furniture, generated deterministically from the town's name.
+//! The eight towns, from either of two road sources ([`RoadSource`]): CARLA's own road
+//! networks (`carla`, the paper's towns) or a procedural road grid in the style of CARLA's
+//! namesake (`procedural`, the benchmark's towns before CARLA's). Either way a town has lanes,
+//! junctions, sidewalks and crossings, buildings and street furniture, built deterministically
+//! from the town's name.
 
 use crate::error::{CoreError, Result};
 use crate::geometry::Vec3;
 use crate::rng::Rng;
 use crate::scene::StaticScene;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
@@ -25,6 +28,53 @@ pub const UNSEEN_TOWNS: [&str; 3] = ["Town01", "Town03", "Town04"];
 pub const ALL_TOWNS: [&str; 8] = [
     "Town01", "Town02", "Town03", "Town04", "Town05", "Town06", "Town07", "Town10HD",
 ];
+
+/// Where a town's roads come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RoadSource {
+    /// CARLA's road network of the town (`maps/TownXX.net.xml`): the paper's towns.
+    Carla,
+    /// A road grid generated in the style of CARLA's namesake: the towns of every episode
+    /// spec written before the CARLA networks (a spec without the field reads as this).
+    Procedural,
+}
+
+impl RoadSource {
+    pub const NAMES: [&'static str; 2] = ["carla", "procedural"];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RoadSource::Carla => "carla",
+            RoadSource::Procedural => "procedural",
+        }
+    }
+
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "carla" => Ok(RoadSource::Carla),
+            "procedural" => Ok(RoadSource::Procedural),
+            _ => Err(crate::error::invalid(
+                "roads",
+                format!("{name:?}"),
+                &format!("one of {}", Self::NAMES.join(", ")),
+            )),
+        }
+    }
+
+    /// What a spec that predates the field was drawn on.
+    pub fn before_carla() -> Self {
+        RoadSource::Procedural
+    }
+}
+
+/// The presets' source: still the procedural grid, on which the bundled model was trained and
+/// every published result was measured, until they are redone on CARLA's towns.
+impl Default for RoadSource {
+    fn default() -> Self {
+        RoadSource::Procedural
+    }
+}
 
 /// What a road is for; sets its lanes, width and speed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -465,16 +515,31 @@ impl Town {
         })
     }
 
-    /// The town from a process-wide cache: each town is generated once and shared by all worlds.
-    pub fn get(name: &str) -> Result<Arc<Town>> {
-        static CACHE: OnceLock<Mutex<HashMap<String, Arc<Town>>>> = OnceLock::new();
+    /// The town from a process-wide cache: each town is built once per road source and shared
+    /// by all worlds.
+    pub fn get(name: &str, source: RoadSource) -> Result<Arc<Town>> {
+        type Cache = Mutex<HashMap<(String, RoadSource), Arc<Town>>>;
+        static CACHE: OnceLock<Cache> = OnceLock::new();
         let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-        if let Some(t) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(name) {
+        let key = (name.to_string(), source);
+        if let Some(t) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
             return Ok(t.clone());
         }
-        let town = Arc::new(Town::generate(name)?);
+        let town = Arc::new(match source {
+            RoadSource::Carla => carla::build(name)?,
+            RoadSource::Procedural => Town::generate(name)?,
+        });
         let mut guard = cache.lock().unwrap_or_else(|e| e.into_inner());
-        Ok(guard.entry(name.to_string()).or_insert(town).clone())
+        Ok(guard.entry(key).or_insert(town).clone())
+    }
+
+    /// Where this town's roads come from.
+    pub fn source(&self) -> RoadSource {
+        if self.network.is_some() {
+            RoadSource::Carla
+        } else {
+            RoadSource::Procedural
+        }
     }
 
     /// A town of only `buildings` on flat ground within `bounds` (no roads, sidewalks or street
@@ -485,12 +550,25 @@ impl Town {
     pub fn hand_made(buildings: Vec<Building>, bounds: [f32; 4]) -> Town {
         static NEXT: AtomicU64 = AtomicU64::new(0);
         let name = format!("hand-made-{}", NEXT.fetch_add(1, Ordering::Relaxed));
-        let scene = StaticScene::build(&buildings, &[], bounds);
+        // The style only steers generation and actor spawning, which a town without roads or
+        // sidewalks has no use for.
+        let style = town_style("Town02").expect("Town02 is a built-in town");
+        Town::without_grid(name, style, buildings, Vec::new(), bounds)
+    }
+
+    /// A town of `buildings` and `obstacles` within `bounds` with its static scene, and no
+    /// procedural grid, walk graph or CARLA roads (which the caller may add).
+    fn without_grid(
+        name: String,
+        style: TownStyle,
+        buildings: Vec<Building>,
+        obstacles: Vec<Obstacle>,
+        bounds: [f32; 4],
+    ) -> Town {
+        let scene = StaticScene::build(&buildings, &obstacles, bounds);
         Town {
             name,
-            // The style only steers generation and actor spawning, which a town without roads
-            // or sidewalks has no use for.
-            style: town_style("Town02").expect("Town02 is a built-in town"),
+            style,
             nodes: Vec::new(),
             node_grid: (0, 0),
             roads: Vec::new(),
@@ -498,7 +576,7 @@ impl Town {
             out_edges: Vec::new(),
             junction_half: Vec::new(),
             buildings,
-            obstacles: Vec::new(),
+            obstacles,
             crossings: Vec::new(),
             walk: WalkGraph::default(),
             bounds,
@@ -552,6 +630,38 @@ impl Town {
 
     pub fn edge_class(&self, e: usize) -> RoadClass {
         self.roads[self.lane_edges[e].road].class
+    }
+
+    /// Every driving lane's centre line with its road class, in either road source (a grid
+    /// lane runs from stop line to stop line; CARLA's between its junctions), for maps.
+    pub fn lane_lines(&self) -> Vec<(Vec<[f32; 2]>, RoadClass)> {
+        if let Some(roads) = &self.network {
+            return roads
+                .drive
+                .lanes
+                .iter()
+                .map(|l| (l.path.points.clone(), l.class))
+                .collect();
+        }
+        (0..self.lane_edges.len())
+            .flat_map(|e| {
+                (0..self.lane_edges[e].lanes).map(move |lane| {
+                    let ends = [0.0, self.edge_length(e)].map(|s| {
+                        let p = self.lane_point(e, lane, s);
+                        [p.x, p.y]
+                    });
+                    (ends.to_vec(), self.edge_class(e))
+                })
+            })
+            .collect()
+    }
+
+    /// The junctions' centres: the grid's intersections or CARLA's junctions.
+    pub fn junction_centres(&self) -> Vec<[f32; 2]> {
+        match &self.network {
+            Some(roads) => roads.net.junctions.iter().map(|j| j.center).collect(),
+            None => self.nodes.clone(),
+        }
     }
 }
 
