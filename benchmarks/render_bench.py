@@ -113,13 +113,14 @@ def time_pybullet(p, uav, movers, width: int, height: int, frames: int) -> float
     return frames / (time.perf_counter() - t0)
 
 
-def closed_loop(images: bool, steps: int = 30, n: int = 16) -> float:
+def closed_loop(images: bool, roads: str, steps: int = 30, n: int = 16) -> float:
     """Expert steps per second of N worlds stepped together on 2 threads."""
     specs = uavtrack.episode_grid(
         uavtrack.resolve_towns("all"),
         episodes_per_cell=n // 6 + 1,
         horizon=10_000,
         tolerance=10_000,
+        roads=roads,
     )[:n]
     vec = uavtrack.VecEnv(specs, threads=2, images=images)
     vec.reset()
@@ -129,65 +130,96 @@ def closed_loop(images: bool, steps: int = 30, n: int = 16) -> float:
     return steps * n / (time.perf_counter() - t0)
 
 
-def main() -> int:
-    """Runs everything and writes the table."""
-    p = pybullet()
-    spec = uavtrack.sample_spec("Town05", 3, "vehicle", "suitable")
+def best_of(measure, *args, rounds: int = 3) -> float:
+    """The highest of `rounds` rates `measure(*args)`: the run least disturbed by other work."""
+    return max(measure(*args) for _ in range(rounds))
+
+
+def ours_fps(text: str, frames: int, native: bool, threads: int) -> float:
+    """Our renderer's frames per second on a spec's start view."""
+    return frames / _core.benchmark_render(text, frames, native, threads)
+
+
+def render_rows(p, roads: str) -> tuple[int, list[tuple[str, float, float, float]]]:
+    """PyBullet's and our frames per second on the Town05 view of one road source."""
+    spec = uavtrack.sample_spec("Town05", 3, "vehicle", "suitable", roads=roads)
     text = json.dumps(spec)
     world = _core.World(text)
-    town = uavtrack.Town(spec["town"])
-    p.connect(p.DIRECT)
-    shapes, movers = build_pybullet_scene(p, town, world)
+    p.resetSimulation()
+    shapes, movers = build_pybullet_scene(p, uavtrack.Town(spec["town"], roads=roads), world)
     uav = world.observation()["uav_pose"]
     rows = []
     for label, (w, h), native, pb_frames, ours_frames in (
         ("224x168", (224, 168), False, 30, 4000),
         ("800x600", (800, 600), True, 4, 300),
     ):
-        pb = time_pybullet(p, uav, movers, w, h, pb_frames)
-        ours2 = ours_frames / _core.benchmark_render(text, ours_frames, native, 2)
-        ours1 = ours_frames / _core.benchmark_render(text, ours_frames, native, 1)
+        pb = best_of(time_pybullet, p, uav, movers, w, h, pb_frames)
+        ours2 = best_of(ours_fps, text, ours_frames, native, 2)
+        ours1 = best_of(ours_fps, text, ours_frames, native, 1)
         rows.append((label, pb, ours1, ours2))
-        print(f"{label}: pybullet {pb:.1f} fps, ours {ours1:.0f} / {ours2:.0f} fps (1 / 2 threads)")
+        print(f"{roads} {label}: pybullet {pb:.1f} fps, ours {ours1:.0f} / {ours2:.0f} fps")
+    return shapes, rows
+
+
+def goal(ratio: float, wanted: float) -> str:
+    """The word "met", or by how much a speed-up goal is missed."""
+    return "met" if ratio >= wanted else f"not met ({ratio:.1f}x)"
+
+
+def main() -> int:
+    """Runs everything on both road sources and writes the table."""
+    p = pybullet()
+    p.connect(p.DIRECT)
+    measured = {roads: render_rows(p, roads) for roads in ("procedural", "carla")}
     p.disconnect()
-    with_images = closed_loop(True)
-    without = closed_loop(False)
-    print(f"closed loop: {with_images:.0f} steps/s with rendering, {without:.0f} without")
+    loops = {r: (best_of(closed_loop, True, r), best_of(closed_loop, False, r)) for r in measured}
+    for roads, (with_images, without) in loops.items():
+        print(f"{roads} closed loop: {with_images:.0f} / {without:.0f} steps/s, images / none")
+    shapes = " and ".join(f"{n} on the {r} roads" for r, (n, _) in measured.items())
     lines = [
         "## Renderer (`python benchmarks/render_bench.py`)",
         "",
-        f"Measured {date.today().isoformat()} on {os.cpu_count()} cores, one run. The same "
-        "Town05 view (spec seed 3): our town's buildings, trunks, canopies and the 50 actors "
-        f"({shapes} shapes in PyBullet, whose actors move every frame) and the same camera pose. "
+        f"Measured {date.today().isoformat()} on {os.cpu_count()} cores, the best of 3 runs of "
+        "each. The same "
+        'Town05 view (spec seed 3) on each road source (`--roads`, docs/PROTOCOL.md "Towns"): '
+        "our town's buildings, trunks, canopies and the 50 actors "
+        f"(PyBullet shapes: {shapes}; its actors move every frame) and the same camera pose. "
         "PyBullet's "
         "`ER_TINY_RENDERER` draws boxes and spheres; ours draws the full scene (roads, markings, "
         "crossings, window bands, figures, sky, fog, rain). Ours at 224x168 renders the policy "
         "frame (224x224 with the padding).",
         "",
-        "| resolution | PyBullet TinyRenderer | ours, 1 thread | ours, 2 threads "
+        "| roads | resolution | PyBullet TinyRenderer | ours, 1 thread | ours, 2 threads "
         "| ratio (2 threads) |",
-        "|---|---:|---:|---:|---:|",
+        "|---|---|---:|---:|---:|---:|",
     ]
-    for label, pb, o1, o2 in rows:
-        lines.append(
-            f"| {label} | {pb:,.1f} fps | {o1:,.0f} fps | {o2:,.0f} fps | {o2 / pb:,.0f}x |"
-        )
+    for roads, (_, rows) in measured.items():
+        for label, pb, o1, o2 in rows:
+            lines.append(
+                f"| {roads} | {label} | {pb:,.1f} fps | {o1:,.0f} fps | {o2:,.0f} fps "
+                f"| {o2 / pb:,.0f}x |"
+            )
     lines += [
         "",
-        "| closed-loop expert evaluation, 16 worlds, 2 threads | steps/s |",
-        "|---|---:|",
-        f"| with rendering (one new policy frame per step, 4-frame history) | {with_images:,.0f} |",
-        f"| without rendering (peer) | {without:,.0f} |",
-        f"| ratio | {with_images / without:.2f}x |",
-        "",
-        "Goals: >= 50x PyBullet at 224x168: "
-        + ("met" if rows[0][3] >= 50 * rows[0][1] else f"not met ({rows[0][3] / rows[0][1]:.0f}x)")
-        + "; >= 20x at 800x600: "
-        + ("met" if rows[1][3] >= 20 * rows[1][1] else f"not met ({rows[1][3] / rows[1][1]:.0f}x)")
-        + "; >= 1,000 closed-loop steps/s with rendering on 2 threads: "
-        + ("met" if with_images >= 1000 else "not met")
-        + ".",
+        "| closed-loop expert evaluation, 16 worlds, 2 threads | roads | steps/s |",
+        "|---|---|---:|",
     ]
+    for roads, (with_images, without) in loops.items():
+        lines += [
+            f"| with rendering (one new policy frame per step, 4-frame history) | {roads} "
+            f"| {with_images:,.0f} |",
+            f"| without rendering (peer) | {roads} | {without:,.0f} |",
+            f"| ratio | {roads} | {with_images / without:.2f}x |",
+        ]
+    goals = []
+    for roads, (_, rows) in measured.items():
+        small, native = (o2 / pb for _, pb, _, o2 in rows)
+        loop = "met" if loops[roads][0] >= 1000 else "not met"
+        goals.append(
+            f"{roads}: >= 50x PyBullet at 224x168 {goal(small, 50)}, >= 20x at 800x600 "
+            f"{goal(native, 20)}, >= 1,000 closed-loop steps/s with rendering {loop}"
+        )
+    lines += ["", "Goals (2 threads): " + "; ".join(goals) + "."]
     section = "\n".join(lines)
     write_section("render", section)
     print(section)
