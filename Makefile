@@ -75,13 +75,14 @@ ablations: ## needs [train]: train and export the three ablation variants (hours
 	  uavtrack train configs/ablation-$$v.toml --out runs/uavtrack-vla-$$v --resume && \
 	  uavtrack export runs/uavtrack-vla-$$v --out runs/uavtrack-vla-$$v.onnx || exit $$?; done
 
-ablation-eval: ## the variants beside the bundled model on the three suites; tables in docs/results/ablations/
+ablation-eval: ## the variants beside the bundled model and hover on the three suites; tables in docs/results/ablations/
 	for s in seen unseen zero-shot; do \
 	  uavtrack evaluate vla --suite $$s --batch 8 --resume --no-progress || exit $$?; \
+	  uavtrack evaluate hover --suite $$s --resume --no-progress || exit $$?; \
 	  for v in $(ABLATIONS); do \
 	    uavtrack evaluate runs/uavtrack-vla-$$v.onnx --suite $$s --batch 8 --resume --no-progress \
 	    || exit $$?; done; \
-	  uavtrack report --paper results/uavtrack-vla-$$s $(subst SUITE,$$s,$(ABLATION_RUNS)) \
+	  uavtrack report --paper results/uavtrack-vla-$$s $(subst SUITE,$$s,$(ABLATION_RUNS)) results/hover-$$s \
 	    --out docs/results/ablations/$$s || exit $$?; done
 
 clean: ## remove build outputs
