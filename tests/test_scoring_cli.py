@@ -130,10 +130,13 @@ def test_cli_towns(capsys):
 
 
 @pytest.mark.slow
-def test_acceptance_expert_and_hover_bars():
+@pytest.mark.parametrize("roads", ["procedural", "carla"])
+def test_acceptance_expert_and_hover_bars(roads):
     """The issue's bar: expert SR >= 0.95 per cell (seen), >= 0.90 (unseen); hover <= 0.05."""
     for towns, bar in (("seen", 0.95), ("unseen", 0.90)):
-        specs = uavtrack.episode_grid(uavtrack.resolve_towns(towns), episodes_per_cell=20)
+        specs = uavtrack.episode_grid(
+            uavtrack.resolve_towns(towns), episodes_per_cell=20, roads=roads
+        )
         expert = uavtrack.summarize(uavtrack.run_builtin(specs, "expert"))
         for cell, agg in expert["by_cell"].items():
             assert agg["sr"] >= bar, (towns, cell, agg)
