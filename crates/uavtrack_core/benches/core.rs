@@ -31,7 +31,6 @@ use uavtrack_core::protocol::Protocol;
 use uavtrack_core::rng::Rng;
 use uavtrack_core::runner::{pool, run_episodes, BuiltinPolicy, VecWorld};
 use uavtrack_core::scoring::DistanceCategory;
-use uavtrack_core::town::{RoadSource, Town};
 use uavtrack_core::uav::cast_against_actors;
 use uavtrack_core::visibility::{actor_blocks, target_visibility};
 use uavtrack_core::world::{World, WorldConfig, CHUNK_LEN};
@@ -54,12 +53,13 @@ fn spec(town: &str, seed: u64, tt: TargetType) -> EpisodeSpec {
 fn world_ticks(c: &mut Criterion) {
     let mut g = c.benchmark_group("world_tick");
     g.throughput(Throughput::Elements(1));
-    let town = Town::get("Town05", RoadSource::Carla).unwrap();
     let mut world = World::new(
         spec("Town05", 1, TargetType::Vehicle),
         WorldConfig::default(),
     )
     .unwrap();
+    // the world's own town: its actors were spawned on its roads
+    let town = world.town.clone();
     let mut rng = Rng::new(3);
     g.bench_function("actors_only", |b| {
         b.iter(|| world.actors.tick(&town, 0.04, &mut rng))

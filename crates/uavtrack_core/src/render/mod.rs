@@ -79,23 +79,25 @@ impl Frame {
 /// The static mesh of a town, built once per process (per town and road source).
 pub fn static_mesh(town: &Town) -> Arc<StaticMesh> {
     type Cache = Mutex<Vec<((String, RoadSource), Arc<StaticMesh>)>>;
-    let key = (town.name.clone(), town.source());
     static CACHE: OnceLock<Cache> = OnceLock::new();
     let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
-    if let Some((_, m)) = cache
-        .lock()
-        .unwrap_or_else(|e| e.into_inner())
-        .iter()
-        .find(|(k, _)| *k == key)
-    {
-        return m.clone();
+    let source = town.source();
+    // called for every frame: look the town up without allocating its key
+    let find = |entries: &[((String, RoadSource), Arc<StaticMesh>)]| {
+        entries
+            .iter()
+            .find(|((name, s), _)| *name == town.name && *s == source)
+            .map(|(_, m)| m.clone())
+    };
+    if let Some(m) = find(&cache.lock().unwrap_or_else(|e| e.into_inner())) {
+        return m;
     }
     let mesh = Arc::new(StaticMesh::build(town));
     let mut guard = cache.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((_, m)) = guard.iter().find(|(k, _)| *k == key) {
-        return m.clone();
+    if let Some(m) = find(&guard) {
+        return m;
     }
-    guard.push((key, mesh.clone()));
+    guard.push(((town.name.clone(), source), mesh.clone()));
     mesh
 }
 
