@@ -39,12 +39,13 @@ fn strip(m: &mut Mesh, line: &[[f32; 2]], width: f32, z: f32, color: [f32; 3], f
     );
 }
 
-/// Dashes of 3 m every 9 m along `line`.
+/// Dashes of 3 m every 9 m along `line`, each one straight quad (two triangles, where a bent
+/// dash took six): on a bend of 8 m radius a 3 m chord strays 14 cm from the arc.
 fn dashes(m: &mut Mesh, line: &[[f32; 2]], width: f32) {
     let path = Polyline::new(line.iter().copied());
     let mut s = 1.0;
     while s + 3.0 < path.length() {
-        let piece: Vec<[f32; 2]> = (0..=3).map(|k| path.at(s + k as f32).0).collect();
+        let piece = [path.at(s).0, path.at(s + 3.0).0];
         strip(m, &piece, width, 0.03, MARKING, GROUND | NO_CULL | DETAIL);
         s += 9.0;
     }
@@ -87,11 +88,26 @@ pub(super) fn network_ground(roads: &NetworkRoads, walk: &WalkGraph, m: &mut Mes
         if lanes.first().is_none_or(|(l, _)| l.internal) {
             continue;
         }
-        for (k, (lane, fast)) in lanes.iter().enumerate() {
-            let line = Polyline::new(lane.shape.iter().copied()).points;
-            let color = if *fast { HIGHWAY } else { ASPHALT };
-            strip(m, &line, lane.width, 0.02, color, GROUND);
-            let left = offset_line(&line, 0.5 * lane.width);
+        let lines: Vec<_> = lanes
+            .iter()
+            .map(|(l, _)| Polyline::new(l.shape.iter().copied()).points)
+            .collect();
+        let color = |fast: bool| if fast { HIGHWAY } else { ASPHALT };
+        // One band from the right edge of lane 0 to the left edge of the last lane, where the
+        // lanes run side by side point for point (they do in CARLA's networks): a third of
+        // the triangles of a 3-lane road, and no seams between its lanes.
+        let (first, last) = (lanes[0], lanes[lanes.len() - 1]);
+        if lines.iter().all(|l| l.len() == lines[0].len()) && lanes.iter().all(|l| l.1 == first.1) {
+            let right = offset_line(&lines[0], -0.5 * first.0.width);
+            let left = offset_line(&lines[lines.len() - 1], 0.5 * last.0.width);
+            band(m, &left, &right, 0.02, color(first.1), GROUND);
+        } else {
+            for (line, (lane, fast)) in lines.iter().zip(&lanes) {
+                strip(m, line, lane.width, 0.02, color(*fast), GROUND);
+            }
+        }
+        for (k, (line, (lane, _))) in lines.iter().zip(&lanes).enumerate() {
+            let left = offset_line(line, 0.5 * lane.width);
             if k + 1 < lanes.len() {
                 dashes(m, &left, 0.12);
             } else if edge.id.starts_with('-') {
@@ -101,13 +117,47 @@ pub(super) fn network_ground(roads: &NetworkRoads, walk: &WalkGraph, m: &mut Mes
         }
     }
     for w in &roads.sidewalks {
-        strip(m, &w.line, w.width, 0.12, SIDEWALK, 0);
+        // sampled every 2 m for the walk graph; straight stretches need only their ends
+        strip(m, &simplify(&w.line, 0.02), w.width, 0.12, SIDEWALK, 0);
     }
     for (a, links) in walk.adjacency.iter().enumerate() {
         for &(b, _) in links.iter().filter(|(b, crossing)| *crossing && *b > a) {
             zebra(m, walk.nodes[a], walk.nodes[b]);
         }
     }
+}
+
+/// `line` with the points dropped that lie within `tolerance` of the segment between the
+/// points kept around them (Douglas-Peucker); the ends always stay.
+fn simplify(line: &[[f32; 2]], tolerance: f32) -> Vec<[f32; 2]> {
+    if line.len() < 3 {
+        return line.to_vec();
+    }
+    let mut keep = vec![false; line.len()];
+    let mut spans = vec![(0, line.len().saturating_sub(1))];
+    while let Some((a, b)) = spans.pop() {
+        keep[a] = true;
+        keep[b] = true;
+        let (p, q) = (line[a], line[b]);
+        let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+        let len2 = (dx * dx + dy * dy).max(1e-12);
+        let off = |r: [f32; 2]| {
+            let t = (((r[0] - p[0]) * dx + (r[1] - p[1]) * dy) / len2).clamp(0.0, 1.0);
+            ((r[0] - p[0] - t * dx).powi(2) + (r[1] - p[1] - t * dy).powi(2)).sqrt()
+        };
+        let far = (a + 1..b)
+            .map(|k| (k, off(line[k])))
+            .max_by(|x, y| x.1.total_cmp(&y.1));
+        if let Some((k, _)) = far.filter(|&(_, d)| d > tolerance) {
+            spans.push((a, k));
+            spans.push((k, b));
+        }
+    }
+    line.iter()
+        .zip(keep)
+        .filter(|(_, k)| *k)
+        .map(|(p, _)| *p)
+        .collect()
 }
 
 /// Stripes 0.5 m wide every 1 m across the way from `a` to `b`, 3 m long.
@@ -132,6 +182,23 @@ fn zebra(m: &mut Mesh, a: [f32; 2], b: [f32; 2]) {
 mod tests {
     use super::*;
     use crate::town::ALL_TOWNS;
+
+    #[test]
+    fn simplify_keeps_the_corners_and_drops_the_straight_run() {
+        // a straight 10 m sampled every metre, then a right angle and 4 m more
+        let mut line: Vec<[f32; 2]> = (0..=10).map(|k| [k as f32, 0.0]).collect();
+        line.extend((1..=4).map(|k| [10.0, k as f32]));
+        assert_eq!(
+            simplify(&line, 0.02),
+            vec![[0.0, 0.0], [10.0, 0.0], [10.0, 4.0]]
+        );
+        // a bend within the tolerance goes, one beyond it stays
+        let bent = [[0.0, 0.0], [5.0, 0.01], [10.0, 0.0]];
+        assert_eq!(simplify(&bent, 0.02).len(), 2);
+        assert_eq!(simplify(&bent, 0.005).len(), 3);
+        assert_eq!(simplify(&[[1.0, 2.0]], 0.02), vec![[1.0, 2.0]]);
+        assert!(simplify(&[], 0.02).is_empty());
+    }
 
     #[test]
     fn every_network_town_gets_a_ground_facing_up() {
