@@ -24,6 +24,7 @@ __all__ = [
     "run_builtin",
     "Summarizer",
     "summarize",
+    "paired_difference_interval",
     "project_points",
     "camera_model",
     "relative_pose",
@@ -204,6 +205,9 @@ class Summarizer:
 
 def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     """The summary of episode results (see ``uavtrack.summarize``)."""
+
+def paired_difference_interval(baseline: list[int], other: list[int]) -> tuple[float, float]:
+    """The 95% bootstrap interval of the mean of ``other[i] - baseline[i]``."""
 
 def run_builtin(
     spec_jsons: list[str], policy: str, threads: int = 0, ticks_per_step: int = 5

@@ -321,16 +321,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Sets several runs side by side in the paper's tables."""
+    from .paired import paired_table
     from .results import EvaluationResults, summary_tables
 
-    runs = [(r.name, r.summary) for r in map(EvaluationResults.load, args.runs)]
+    loaded = [EvaluationResults.load(r) for r in args.runs]
+    runs = [(r.name, r.summary) for r in loaded]
     if args.paper:
         from .paper import paper_runs
 
         # Per-town paper rows only for the towns the runs cover, not every town of the suite.
         towns = {t for _, s in runs for t in s.get("by_town_cell", {})}
         runs = paper_runs({s["suite"] for _, s in runs}, towns) + runs
-    tables = summary_tables(runs)
+    tables = summary_tables(runs)  # refuses runs scored under different protocols
+    paired = paired_table([(r.name, r.summary["suite"], r.episodes) for r in loaded])
+    if paired is not None:
+        tables.append(paired)
     print("\n\n".join(t.markdown() for t in tables))
     if args.out:
         out = Path(args.out)
@@ -472,7 +477,11 @@ def build_parser() -> argparse.ArgumentParser:
     _protocol_args(e)
     e.set_defaults(func=cmd_evaluate)
 
-    rp = sub.add_parser("report", help="set several runs side by side in the paper's tables")
+    rp = sub.add_parser(
+        "report",
+        help="set several runs side by side in the paper's tables, and each against the first "
+        "of its suite on the same episodes",
+    )
     rp.add_argument("runs", nargs="+", help="run directories (results/<run>)")
     rp.add_argument("--out", help="also write the tables here as .md, .csv and .tex")
     rp.add_argument(

@@ -62,25 +62,53 @@ pub fn sr_interval(successes: u32, n: u32) -> [f64; 2] {
 /// 2,000 from either end; `resamples` of 0 counts as 1). One value, or all values equal, give the zero-width interval
 /// [value, value]; no values give [0, 0], the mean that an empty aggregate reports.
 pub fn bootstrap_mean_interval(values: &[u32], resamples: usize, seed: u64) -> [f64; 2] {
-    let Some(&first) = values.first() else {
+    let values: Vec<i64> = values.iter().map(|&v| i64::from(v)).collect();
+    bootstrap_signed(values, resamples, seed)
+}
+
+/// [`bootstrap_mean_interval`] for signed values (sums of i64 values below 2^31 are exact).
+fn bootstrap_signed(mut sorted: Vec<i64>, resamples: usize, seed: u64) -> [f64; 2] {
+    let Some(&first) = sorted.first() else {
         return [0.0, 0.0];
     };
-    if values.iter().all(|&v| v == first) {
-        return [f64::from(first); 2];
+    if sorted.iter().all(|&v| v == first) {
+        return [first as f64; 2];
     }
     let resamples = resamples.max(1);
-    let mut sorted = values.to_vec();
     sorted.sort_unstable();
     let n = sorted.len();
     let mut rng = Rng::new(seed);
-    // Sums of u32 values are exact in u64, so the order statistics are too.
-    let mut sums: Vec<u64> = (0..resamples)
-        .map(|_| (0..n).map(|_| u64::from(sorted[rng.below(n)])).sum())
+    let mut sums: Vec<i64> = (0..resamples)
+        .map(|_| (0..n).map(|_| sorted[rng.below(n)]).sum())
         .collect();
     sums.sort_unstable();
     let k = (0.025 * resamples as f64) as usize;
-    let mean = |sum: u64| sum as f64 / n as f64;
+    let mean = |sum: i64| sum as f64 / n as f64;
     [mean(sums[k]), mean(sums[resamples - 1 - k])]
+}
+
+/// The 95% interval of the mean paired difference `other[i] - baseline[i]` (two runs' tracked
+/// steps, or successes as 0 / 1, on the same episodes in the same order): the percentile
+/// bootstrap of [`bootstrap_mean_interval`] over the differences, with the ATF intervals'
+/// resamples and seed. Pairing removes the episodes' own spread (a hard start is hard for
+/// both runs), so the interval is narrower than the difference of the two ATF intervals.
+///
+/// # Errors
+/// The two lists differ in length.
+pub fn paired_difference_interval(baseline: &[u32], other: &[u32]) -> crate::Result<[f64; 2]> {
+    if baseline.len() != other.len() {
+        return Err(crate::error::invalid(
+            "paired values",
+            format!("{} and {} values", baseline.len(), other.len()),
+            "one value of each run per shared episode",
+        ));
+    }
+    let diffs = baseline
+        .iter()
+        .zip(other)
+        .map(|(&a, &b)| i64::from(b) - i64::from(a))
+        .collect();
+    Ok(bootstrap_signed(diffs, ATF_RESAMPLES, ATF_BOOTSTRAP_SEED))
 }
 
 /// The 95% interval of an ATF from the episodes' tracked steps ([`ATF_RESAMPLES`] resamples,
@@ -208,6 +236,48 @@ mod tests {
             "{}",
             width(400)
         );
+    }
+
+    #[test]
+    fn paired_difference_removes_the_episodes_spread() {
+        // the other run tracks every episode 20 steps longer: a wide spread of episodes, a
+        // constant difference, so the paired interval is the point +20
+        let base = bimodal(40).iter().map(|&v| v.min(480)).collect::<Vec<_>>();
+        let other: Vec<u32> = base.iter().map(|&v| v + 20).collect();
+        assert_eq!(
+            paired_difference_interval(&base, &other).unwrap(),
+            [20.0, 20.0]
+        );
+        // mixed gains and losses: the interval holds the mean difference, is signed, and is
+        // narrower than the unpaired ATF intervals
+        let other: Vec<u32> = base
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| {
+                if i % 3 == 0 {
+                    v.saturating_sub(30)
+                } else {
+                    v + 15
+                }
+            })
+            .collect();
+        let [lo, hi] = paired_difference_interval(&base, &other).unwrap();
+        let mean = other
+            .iter()
+            .zip(&base)
+            .map(|(&b, &a)| f64::from(b) - f64::from(a))
+            .sum::<f64>()
+            / base.len() as f64;
+        assert!(lo < mean && mean < hi && lo < 0.0, "{lo} {mean} {hi}");
+        let unpaired = atf_interval(&base);
+        assert!(hi - lo < unpaired[1] - unpaired[0]);
+    }
+
+    #[test]
+    fn paired_difference_needs_one_value_per_episode_of_each() {
+        let err = paired_difference_interval(&[1, 2, 3], &[1, 2]).unwrap_err();
+        assert!(err.to_string().contains("3 and 2 values"), "{err}");
+        assert_eq!(paired_difference_interval(&[], &[]).unwrap(), [0.0, 0.0]);
     }
 
     #[test]

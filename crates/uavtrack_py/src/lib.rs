@@ -30,6 +30,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(episodes::run_builtin, m)?)?;
     m.add_class::<summary::PySummarizer>()?;
     m.add_function(wrap_pyfunction!(summary::summarize, m)?)?;
+    m.add_function(wrap_pyfunction!(summary::paired_difference_interval, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::project_points, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::camera_model, m)?)?;
     m.add_function(wrap_pyfunction!(episodes::relative_pose, m)?)?;

@@ -106,3 +106,17 @@ pub fn summarize<'py>(
     s.extend(py, episodes)?;
     s.summary(py)
 }
+
+/// The 95% percentile bootstrap interval of the mean paired difference `other - baseline`
+/// (tracked steps, or successes as 0 / 1, of two runs on the same episodes, in one order).
+#[pyfunction]
+pub fn paired_difference_interval(
+    py: Python<'_>,
+    baseline: Vec<u32>,
+    other: Vec<u32>,
+) -> PyResult<(f64, f64)> {
+    enter_core(py, || {
+        uavtrack_core::intervals::paired_difference_interval(&baseline, &other)
+            .map(|[lo, hi]| (lo, hi))
+    })
+}
