@@ -169,3 +169,42 @@ def test_report_refuses_to_mix_protocols(tmp_path, capsys):
         uavtrack.results.summary_tables(
             [("a", {"protocol": preset("default")}), ("b", {"protocol": preset("strict")})]
         )
+
+
+def test_a_run_recorded_before_the_roads_reading_resumes_and_reports_beside_a_new_one(
+    tmp_path, capsys
+):
+    small = {"targets": ["vehicle"], "distances": ["close"], "episodes_per_cell": 1}
+    uavtrack.evaluate("hover", out=tmp_path, run="old", progress=False, **small)
+    uavtrack.evaluate("expert", out=tmp_path, run="new", progress=False, **small)
+    run_json = tmp_path / "old" / "run.json"
+    run = json.loads(run_json.read_text())
+    del run["protocol"]["roads"]  # as every run.json written before CARLA's towns
+    run_json.write_text(json.dumps(run))
+    assert main(["report", str(tmp_path / "old"), str(tmp_path / "new")]) == 0
+    assert "tolerance 15, horizon 500, procedural roads" in capsys.readouterr().out
+    assert (
+        main(
+            [
+                "evaluate",
+                "hover",
+                "--out",
+                str(tmp_path),
+                "--run",
+                "old",
+                "--resume",
+                "--targets",
+                "vehicle",
+                "--distances",
+                "close",
+                "--episodes-per-cell",
+                "1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    run["protocol"]["fov"] = "everywhere"
+    run_json.write_text(json.dumps(run))
+    assert main(["report", str(tmp_path / "old")]) == 2
+    assert "its protocol cannot be read" in capsys.readouterr().err

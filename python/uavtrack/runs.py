@@ -37,7 +37,15 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DamagedRunError, DamagedRunWarning, RunFolderError, RunLockedError
+from .errors import (
+    DamagedRunError,
+    DamagedRunWarning,
+    InvalidParameterError,
+    RunFolderError,
+    RunLockedError,
+    SpecError,
+)
+from .protocol import resolve_protocol
 
 try:
     import fcntl
@@ -341,6 +349,15 @@ def read_run(path: Path, episodes: int | None = None) -> dict[str, Any]:
     damage = _missing(value, _RUN_FIELDS, "a run")
     if damage is not None:
         raise DamagedRunError(str(path), None, damage, way_out)
+    if isinstance(value.get("protocol"), dict):
+        # Completed by the core: a run recorded before a reading existed gets the value its
+        # episodes were drawn with (procedural roads without "roads"), so that it resumes and
+        # is reported beside newer runs of the same protocol.
+        try:
+            value["protocol"] = resolve_protocol(value["protocol"])
+        except (InvalidParameterError, SpecError) as e:
+            problem = f"its protocol cannot be read ({e})"
+            raise DamagedRunError(str(path), None, problem, way_out) from e
     return value
 
 
