@@ -71,7 +71,7 @@ def paired_table(runs: Sequence[tuple[str, str, list[dict[str, Any]]]]) -> Table
     Returns:
         The table, or None when no suite has two runs with episodes in common.
     """
-    rows, tex_rows, csv_rows = [], [], []
+    rows, csv_rows = [], []
     firsts: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {}
     for model, suite, episodes in runs:
         by_key = {e["key"]: e for e in episodes}
@@ -98,7 +98,6 @@ def paired_table(runs: Sequence[tuple[str, str, list[dict[str, Any]]]]) -> Table
             f"{p['longer']} / {p['level']} / {p['shorter']}",
         ]
         rows.append(cells)
-        tex_rows.append([tex_escape(c) for c in cells])
         csv_rows.append(
             [
                 model,
@@ -154,6 +153,5 @@ def paired_table(runs: Sequence[tuple[str, str, list[dict[str, Any]]]]) -> Table
         csv_header,
         csv_rows,
         note,
-        tex_rows=tex_rows,
-        tex_note=tex_escape(note),
+        tex_note=tex_escape(note),  # the rows' LaTeX is their escaped text (Table's default)
     )

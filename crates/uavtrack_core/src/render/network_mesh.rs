@@ -134,7 +134,7 @@ fn simplify(line: &[[f32; 2]], tolerance: f32) -> Vec<[f32; 2]> {
         return line.to_vec();
     }
     let mut keep = vec![false; line.len()];
-    let mut spans = vec![(0, line.len().saturating_sub(1))];
+    let mut spans = vec![(0, line.len() - 1)];
     while let Some((a, b)) = spans.pop() {
         keep[a] = true;
         keep[b] = true;
