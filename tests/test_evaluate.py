@@ -79,6 +79,20 @@ def test_videos_record_what_the_policy_saw(tmp_path, models):
         uavtrack.evaluate("expert", out=tmp_path, videos=1, batch=2, progress=False, **SMALL)
 
 
+@pytest.mark.parametrize("batch", [1, 2])
+def test_each_step_splits_into_inputs_call_and_world(tmp_path, models, batch):
+    # The three timers are disjoint spans of one step: the call and the world's step never
+    # overlap, and the step also spends time assembling the inputs.
+    uavtrack.evaluate(
+        models["constant"], out=tmp_path, run="t", progress=False, batch=batch, **SMALL
+    )
+    for line in (tmp_path / "t" / "latency.jsonl").read_text().splitlines():
+        timing = json.loads(line)
+        steps = zip(timing["inference_ns"], timing["world_ns"], timing["step_ns"], strict=True)
+        for inference, world, step in steps:
+            assert 0 < inference and 0 < world and inference + world < step
+
+
 def test_runs_are_reproducible_and_batch_mode_gives_the_same_scores(tmp_path, models):
     a = uavtrack.evaluate(models["constant"], out=tmp_path, run="a", progress=False, **SMALL)
     b = uavtrack.evaluate(models["constant"], out=tmp_path, run="b", progress=False, **SMALL)

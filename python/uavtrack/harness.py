@@ -204,12 +204,14 @@ def _run_loop(
         t0 = clock()
         step = np.array([obs["step"]], dtype=np.int64)
         inputs = _batch(policy, [run], obs["state"][None], step, frames, expert)
+        t_call = clock()
         actions, pose = run_policy(policy, inputs)
         t1 = clock()
         _record_pose_error([run], pose, obs["target_pose"][None])
+        t_world = clock()
         obs = world.step(actions[0])
         t2 = clock()
-        run.record(t1 - t0, t2 - t0, t2 - t1, warm.take())
+        run.record(t1 - t_call, t2 - t0, t2 - t_world, warm.take())
         _film(video, world, obs)
     return run.finish(json.loads(world.result_json()))
 
@@ -235,6 +237,7 @@ def _step_rows(
         lambda: vec.images(rows),
         lambda mode: vec.expert_actions(mode)[idx],
     )
+    t_call = clock()
     try:
         out, pose = run_policy(policy, inputs)
     except PolicyRuntimeError as e:
@@ -243,11 +246,12 @@ def _step_rows(
     t1 = clock()
     actions[idx] = out
     _record_pose_error(runs, pose, obs["target_pose"][idx])
+    t_world = clock()
     stepped: dict[str, Any] = vec.step(actions)
     t2 = clock()
     is_warm = warm.take()
     for r in runs:
-        r.record(t1 - t0, t2 - t0, t2 - t1, is_warm)
+        r.record(t1 - t_call, t2 - t0, t2 - t_world, is_warm)
     return stepped
 
 

@@ -379,9 +379,10 @@ def latency_table(runs: Sequence[tuple[str, dict[str, Any]]]) -> Table:
             )
     note = (
         "inference = `session.run` (or the built-in policy's call); step = observation, "
-        "inference and world step together; overhead = step - inference (the harness goal is "
-        "<= 1 ms); world = the world's step (5 ticks, scoring, and a new camera frame when the "
-        "policy takes images). x paper = mean inference / "
+        "inference and world step together; overhead = step - inference: the inputs' assembly "
+        "and the world's step (the harness goal is <= 1 ms); world = the world's step alone "
+        "(5 ticks, scoring, and a new camera frame when the policy takes images). "
+        "x paper = mean inference / "
         f"{PAPER_LATENCY_S} s. " + "; ".join(notes)
     )
     csv_header = [
