@@ -50,39 +50,50 @@ fmt: ## format Rust and Python sources
 run: ## the main job: expert and hover baselines on all towns
 	uavtrack run-expert --episodes-per-cell 20
 
-# The reference model's whole recipe (docs/MODEL.md); every step resumes where it stopped.
+# The reference model's whole recipe (docs/MODEL.md) on the seen towns on CARLA's road networks
+# (the default roads); every step resumes where it stopped.
 BUNDLED := python/uavtrack/policies/uavtrack-vla.onnx
+# The reference recipe on the procedural towns (configs/vla-procedural.toml): the model bundled
+# before CARLA's roads became the default, and the full model of the ablations.
+PROCEDURAL := docs/training/uavtrack-vla-procedural/uavtrack-vla-procedural.onnx
 
-reference-model: ## needs [train]: collect 150,000 frames, train configs/vla.toml, export into the package (~90 min)
+reference-model: ## needs [train]: collect 150,000 frames, train configs/vla.toml, export into the package (~2 h)
 	uavtrack collect --out data/train --frames 150000 --resume
 	uavtrack train configs/vla.toml --out runs/uavtrack-vla --resume
 	uavtrack export runs/uavtrack-vla --out $(BUNDLED)
 
-reference-eval: ## the bundled model and hover on the seen, unseen and zero-shot suites; tables in docs/
+reference-eval: ## the bundled model, the procedural-trained one and hover on the three suites; tables in docs/results/
 	for s in seen unseen zero-shot; do \
 	  uavtrack evaluate vla --suite $$s --batch 8 --resume --no-progress && \
-	  uavtrack evaluate hover --suite $$s --resume --no-progress || exit $$?; done
-	uavtrack report --paper results/uavtrack-vla-seen results/hover-seen --out docs/results/seen
-	uavtrack report --paper results/uavtrack-vla-unseen results/hover-unseen --out docs/results/unseen
-	uavtrack report --paper results/uavtrack-vla-zero-shot results/hover-zero-shot --out docs/results/zero-shot
+	  uavtrack evaluate $(PROCEDURAL) --suite $$s --batch 8 --resume --no-progress \
+	    --run uavtrack-vla-procedural-$$s && \
+	  uavtrack evaluate hover --suite $$s --resume --no-progress && \
+	  uavtrack report --paper results/uavtrack-vla-$$s results/uavtrack-vla-procedural-$$s \
+	    results/hover-$$s --out docs/results/$$s || exit $$?; done
 
-# The paper's ablations (docs/ABLATIONS.md): each variant with the reference recipe, 2-4 h each.
+# The paper's ablations (docs/ABLATIONS.md): each variant with the reference recipe on the
+# procedural towns (configs/vla-procedural.toml), 2-4 h each, evaluated there beside that model.
 ABLATIONS := no-aux-head no-language no-temporal-compression
-ABLATION_RUNS := $(foreach v,$(ABLATIONS),results/uavtrack-vla-$(v)-SUITE)
+ABLATION_RUNS := $(foreach v,$(ABLATIONS),results/procedural/uavtrack-vla-$(v)-SUITE)
+ON_PROCEDURAL := --roads procedural --out results/procedural --resume --no-progress
 
-ablations: ## needs [train]: train and export the three ablation variants (hours; every step resumes)
+ablations: ## needs [train]: collect the procedural towns' 150,000 frames, train and export the three variants (hours; every step resumes)
+	uavtrack collect --out data/train-procedural --frames 150000 --roads procedural --resume
 	for v in $(ABLATIONS); do \
 	  uavtrack train configs/ablation-$$v.toml --out runs/uavtrack-vla-$$v --resume && \
 	  uavtrack export runs/uavtrack-vla-$$v --out runs/uavtrack-vla-$$v.onnx || exit $$?; done
 
-ablation-eval: ## the variants beside the bundled model and hover on the three suites; tables in docs/results/ablations/
+ablation-eval: ## the variants beside the procedural-trained model and hover on the procedural towns' suites; tables in docs/results/{procedural,ablations}/
 	for s in seen unseen zero-shot; do \
-	  uavtrack evaluate vla --suite $$s --batch 8 --resume --no-progress || exit $$?; \
-	  uavtrack evaluate hover --suite $$s --resume --no-progress || exit $$?; \
+	  uavtrack evaluate $(PROCEDURAL) --suite $$s --batch 8 --run uavtrack-vla-$$s $(ON_PROCEDURAL) \
+	  && uavtrack evaluate hover --suite $$s $(ON_PROCEDURAL) || exit $$?; \
 	  for v in $(ABLATIONS); do \
-	    uavtrack evaluate runs/uavtrack-vla-$$v.onnx --suite $$s --batch 8 --resume --no-progress \
+	    uavtrack evaluate runs/uavtrack-vla-$$v.onnx --suite $$s --batch 8 $(ON_PROCEDURAL) \
 	    || exit $$?; done; \
-	  uavtrack report --paper results/uavtrack-vla-$$s $(subst SUITE,$$s,$(ABLATION_RUNS)) results/hover-$$s \
+	  uavtrack report --paper results/procedural/uavtrack-vla-$$s results/procedural/hover-$$s \
+	    --out docs/results/procedural/$$s || exit $$?; \
+	  uavtrack report --paper results/procedural/uavtrack-vla-$$s \
+	    $(subst SUITE,$$s,$(ABLATION_RUNS)) results/procedural/hover-$$s \
 	    --out docs/results/ablations/$$s || exit $$?; done
 
 clean: ## remove build outputs

@@ -33,6 +33,7 @@ from uavtrack.env import TrackingEnv
 from uavtrack.model.attention import FusionAttention, overlay, tile_rows
 from uavtrack.plots import OUTLINE_COLOR, outline_box
 from uavtrack.policy import PolicyBatch
+from uavtrack.protocol import CHOICES
 from uavtrack.specs import DISTANCES, SEEN_TOWNS, TARGET_TYPES
 
 CAPTION_PX = 16
@@ -75,9 +76,9 @@ def _caption(img: Image.Image, text: str) -> Image.Image:
 
 
 def fly(policy: FusionAttention, seed: int, target: str, distance: str, steps: set[int],
-        horizon: int, layers: int) -> dict:  # fmt: skip
+        horizon: int, layers: int, roads: str | None) -> dict:  # fmt: skip
     """One episode: the tiles at `steps` and the target ratio at every step in view."""
-    env = TrackingEnv(towns=SEEN_TOWNS, target_types=[target], distances=[distance])
+    env = TrackingEnv(towns=SEEN_TOWNS, target_types=[target], distances=[distance], roads=roads)
     obs, info = env.reset(seed=seed)
     noise = np.random.default_rng(seed)
     tiles, shares = [], []
@@ -130,6 +131,7 @@ def main() -> int:
     p.add_argument("--steps", default="0,5,10,20", help="the steps drawn, a comma list")
     p.add_argument("--horizon", type=int, default=60, help="steps flown per episode at most")
     p.add_argument("--layers", type=int, default=2, help="the last fusion layers averaged")
+    p.add_argument("--roads", choices=CHOICES["roads"], help="road source (the protocol's default)")
     p.add_argument(
         "--per-cell",
         type=int,
@@ -144,7 +146,7 @@ def main() -> int:
     for k, (target, distance) in enumerate(c for c in cells for _ in range(args.per_cell)):
         drawn = k % args.per_cell == 0
         ep = fly(policy, args.seed + k, target, distance, steps if drawn else set(),
-                 args.horizon, args.layers)  # fmt: skip
+                 args.horizon, args.layers, args.roads)  # fmt: skip
         if drawn:
             title = Image.new("RGB", (224, 224), "white")
             ImageDraw.Draw(title).multiline_text(

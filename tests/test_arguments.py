@@ -1,6 +1,10 @@
 """Bad arguments at the Python boundary: a uavtrack error naming the range, never a bare
 OverflowError, a string split into characters or a silently accepted wrong type."""
 
+import os
+import subprocess
+import sys
+
 import pytest
 
 import uavtrack
@@ -100,3 +104,22 @@ def _with_func(parser, command, func):
     for action in parser._subparsers._group_actions:
         action.choices[command].set_defaults(func=func)
     return parser
+
+
+def test_a_reader_that_closed_the_pipe_gets_no_traceback():
+    # `uavtrack towns | head -1`: the reader is gone before the CLI writes.
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "uavtrack.cli", "towns"],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            timeout=120,
+            check=False,
+        )
+    finally:
+        os.close(write_end)
+    err = proc.stderr.decode()
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert proc.returncode == 128 + 13

@@ -31,12 +31,18 @@ def test_ablation_configs_switch_one_thing_each():
         "ablation-no-language.toml": ("language", False),
         "vla-minilm-text.toml": ("text_encoder", "minilm"),
     }
+    # The ablations (and the MiniLM variant) start from the recipe on the procedural towns'
+    # collection, where they were tried; the recipe is otherwise the same.
+    procedural = load_config(ROOT / "configs" / "vla-procedural.toml")
+    assert procedural.model == base
+    assert procedural.train.datasets != reference.train.datasets
+    assert vars(procedural.train) | {"datasets": None} == vars(reference.train) | {"datasets": None}
     for name, (key, value) in switches.items():
-        model = load_config(ROOT / "configs" / name).model
-        assert getattr(model, key) == value
-        others = {k: v for k, v in vars(model).items() if k != key}
+        config = load_config(ROOT / "configs" / name)
+        assert getattr(config.model, key) == value
+        others = {k: v for k, v in vars(config.model).items() if k != key}
         assert others == {k: v for k, v in vars(base).items() if k != key}, name
-        assert load_config(ROOT / "configs" / name).train == reference.train, name
+        assert config.train == procedural.train, name
 
 
 def test_a_config_starts_from_its_base_key_by_key(tmp_path):

@@ -94,3 +94,28 @@ def test_report_writes_the_paired_table_of_two_runs(tmp_path, capsys):
     assert int(row["longer"]) == int(row["episodes"]) > 0
     assert float(row["atf_difference_lo"]) > 0.0
     assert (out / "paired.md").exists() and (out / "paired.tex").exists()
+
+
+def test_runs_of_one_policy_are_told_apart_by_their_folders(tmp_path, capsys):
+    small = {"targets": ["vehicle"], "distances": ["far"], "episodes_per_cell": 1}
+    for run in ("before/hover-seen", "after/hover-seen", "after/hover-again"):
+        folder, name = run.split("/")
+        uavtrack.evaluate("hover", out=tmp_path / folder, run=name, progress=False, **small)
+    loaded = [
+        uavtrack.results.EvaluationResults.load(tmp_path / r)
+        for r in ("before/hover-seen", "after/hover-seen", "after/hover-again")
+    ]
+    assert uavtrack.results.display_names(loaded) == [
+        str(tmp_path / "before/hover-seen"),
+        str(tmp_path / "after/hover-seen"),
+        "hover-again",
+    ]
+    assert uavtrack.results.display_names(loaded[2:]) == ["hover"]
+    unseen = uavtrack.evaluate("hover", "unseen", out=tmp_path, progress=False, **small)
+    assert uavtrack.results.display_names([loaded[0], unseen]) == ["hover", "hover"]
+    out = tmp_path / "report"
+    runs = [str(loaded[0].run_dir), str(loaded[2].run_dir)]
+    assert cli.main(["report", *runs, "--out", str(out)]) == 0
+    row = next(csv.DictReader(io.StringIO((out / "paired.csv").read_text())))
+    assert (row["model"], row["baseline"]) == ("hover-again", "hover-seen")
+    assert int(row["level"]) == int(row["episodes"]) > 0, "the same policy on the same episodes"

@@ -78,8 +78,8 @@ def test_presets_and_readings():
 
 
 def test_the_roads_source_is_a_reading_with_the_old_towns_for_old_specs():
-    assert preset("default")["roads"] == preset("strict")["roads"] == "procedural"
-    carla = resolve_protocol("default", roads="carla")
+    assert preset("default")["roads"] == preset("strict")["roads"] == "carla"
+    carla = resolve_protocol("default")
     # Not one of the paper's readings: the preset's name stays, the description says it.
     assert protocol_label(carla) == "default"
     assert describe(carla).endswith("carla roads (docs/PROTOCOL.md).")
@@ -87,7 +87,8 @@ def test_the_roads_source_is_a_reading_with_the_old_towns_for_old_specs():
     recorded = {k: v for k, v in carla.items() if k != "roads"}
     assert resolve_protocol(recorded)["roads"] == "procedural"
     specs = [
-        uavtrack.sample_spec("Town05", 3, "vehicle", "far", protocol=p) for p in (carla, "default")
+        uavtrack.sample_spec("Town05", 3, "vehicle", "far", protocol=p)
+        for p in ("default", resolve_protocol("default", roads="procedural"))
     ]
     assert [s["protocol"]["roads"] for s in specs] == ["carla", "procedural"]
     poses = [_core.World(json.dumps(s)).actor_state()["poses"] for s in specs]
@@ -175,6 +176,8 @@ def test_a_run_recorded_before_the_roads_reading_resumes_and_reports_beside_a_ne
     tmp_path, capsys
 ):
     small = {"targets": ["vehicle"], "distances": ["close"], "episodes_per_cell": 1}
+    # both on the procedural towns, as every run recorded before the reading
+    small["protocol"] = resolve_protocol("default", roads="procedural")
     uavtrack.evaluate("hover", out=tmp_path, run="old", progress=False, **small)
     uavtrack.evaluate("expert", out=tmp_path, run="new", progress=False, **small)
     run_json = tmp_path / "old" / "run.json"
@@ -193,6 +196,8 @@ def test_a_run_recorded_before_the_roads_reading_resumes_and_reports_beside_a_ne
                 "--run",
                 "old",
                 "--resume",
+                "--roads",
+                "procedural",
                 "--targets",
                 "vehicle",
                 "--distances",

@@ -26,8 +26,9 @@ def test_town_geometry_arrays():
 
 
 def test_the_procedural_grid_is_still_there():
-    t = uavtrack.Town("Town04")
-    assert t.roads_source == "procedural", "the presets' source for now"
+    assert uavtrack.Town("Town04").roads_source == "carla", "the presets' source"
+    t = uavtrack.Town("Town04", roads="procedural")
+    assert t.roads_source == "procedural"
     roads = t.roads()
     assert roads.shape[1] == 8 and (roads[:, 7] == 2).any(), "a highway ring"
     assert t.crossings().shape[1] == 4 and len(t.nodes()) == 16

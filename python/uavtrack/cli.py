@@ -23,6 +23,7 @@ from .tables import overall_table
 DATASET_FORMATS: tuple[str, ...] = ("lerobot", "hdf5")
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_BROKEN_PIPE = 128 + 13  # as a process killed by SIGPIPE reports itself to the shell
 
 
 def _split(text: str, allowed: Sequence[str], what: str) -> list[str]:
@@ -80,7 +81,7 @@ def _protocol_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--roads",
         choices=CHOICES["roads"],
-        help="the towns' roads: the procedural grid (default for now) or CARLA's road networks",
+        help="the towns' roads: CARLA's road networks (default) or the procedural grid",
     )
 
 
@@ -322,10 +323,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     """Sets several runs side by side in the paper's tables."""
     from .paired import paired_table
-    from .results import EvaluationResults, summary_tables
+    from .results import EvaluationResults, display_names, summary_tables
 
     loaded = [EvaluationResults.load(r) for r in args.runs]
-    runs = [(r.name, r.summary) for r in loaded]
+    names = display_names(loaded)
+    runs = [(name, r.summary) for name, r in zip(names, loaded, strict=True)]
     if args.paper:
         from .paper import paper_runs
 
@@ -333,7 +335,9 @@ def cmd_report(args: argparse.Namespace) -> int:
         towns = {t for _, s in runs for t in s.get("by_town_cell", {})}
         runs = paper_runs({s["suite"] for _, s in runs}, towns) + runs
     tables = summary_tables(runs)  # refuses runs scored under different protocols
-    paired = paired_table([(r.name, r.summary["suite"], r.episodes) for r in loaded])
+    paired = paired_table(
+        [(name, r.summary["suite"], r.episodes) for name, r in zip(names, loaded, strict=True)]
+    )
     if paired is not None:
         tables.append(paired)
     print("\n\n".join(t.markdown() for t in tables))
@@ -598,6 +602,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 130
+    except BrokenPipeError:
+        # The reader went away (`uavtrack towns | head -1`): exit quietly as a shell tool does,
+        # with stdout pointed at devnull so that the interpreter's final flush cannot fail.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     finally:
         warnings.showwarning = previous
 

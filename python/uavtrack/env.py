@@ -126,7 +126,7 @@ def _obs(out: dict[str, Any], world: _core.World) -> dict[str, np.ndarray]:
 
 
 class TrackingEnv(gym.Env):
-    """One UAV tracking one target in a procedural town.
+    """One UAV tracking one target in one of the eight towns.
 
     ``reset(seed=..., options={"spec": spec})`` starts the episode `spec` (a dict or JSON from
     :func:`uavtrack.sample_spec`); without a spec one is sampled from the env's town, target

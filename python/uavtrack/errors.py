@@ -17,7 +17,7 @@ class InvalidParameterError(UavTrackError, ValueError):
 
 
 class UnknownTownError(InvalidParameterError):
-    """A town name that is not one of the eight procedural towns."""
+    """A town name that is not one of the eight towns."""
 
 
 class InvalidActionError(UavTrackError, ValueError):

@@ -153,6 +153,25 @@ def common_protocol(runs: Sequence[tuple[str, dict[str, Any]]]) -> dict[str, Any
     return next(iter(seen.values()))[1]["protocol"] if seen else None
 
 
+def display_names(loaded: Sequence[EvaluationResults]) -> list[str]:
+    """The rows' names for runs set side by side.
+
+    Each run is named by its policy, or, where two runs of one suite share a policy name (a
+    model before and after retraining, say), by its run folder's name, or by the path as
+    given where those are shared too.
+    """
+    suites = [r.summary["suite"] for r in loaded]
+    names = [(suite, r.name) for suite, r in zip(suites, loaded, strict=True)]
+    folders = [(suite, r.run_dir.name) for suite, r in zip(suites, loaded, strict=True)]
+    out = []
+    for r, name, folder in zip(loaded, names, folders, strict=True):
+        if names.count(name) == 1:
+            out.append(r.name)
+        else:
+            out.append(r.run_dir.name if folders.count(folder) == 1 else str(r.run_dir))
+    return out
+
+
 def summary_tables(runs: Sequence[tuple[str, dict[str, Any]]]) -> list[Table]:
     """Every table of one or several runs (models side by side, as in the paper).
 

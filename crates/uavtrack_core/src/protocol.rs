@@ -333,8 +333,8 @@ pub struct Protocol {
     pub horizon: u32,
     /// The flight controller's altitude floor for the UAV centre, metres.
     pub min_altitude: f32,
-    /// Where the towns' roads come from: CARLA's networks, as the paper's towns have them, or
-    /// the procedural grid (the presets' source for now, and that of a spec without the field).
+    /// Where the towns' roads come from: CARLA's networks, as the paper's towns have them (the
+    /// presets' source), or the procedural grid (that of a spec recorded without the field).
     #[serde(default = "RoadSource::before_carla")]
     pub roads: RoadSource,
 }

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InvalidParameterError
+from ..protocol import CHOICES as PROTOCOL_CHOICES
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -184,6 +185,8 @@ class TrainConfig:
         dagger_share: The share of each micro-batch drawn from the DAgger rows once there
             are some (seeded per step); 0 draws uniformly over all rows, where a few
             thousand on-line rows among 140,000 collected ones would hardly count.
+        dagger_roads: The road source of the towns the learner flies (``carla`` or
+            ``procedural``): the one its collection was recorded on.
         init_from: A checkpoint (or training folder) whose EMA weights, normalisation
             included, start this training (a fine-tuning stage, e.g. DAgger after offline
             training; relative to the config file); the optimiser and schedule start anew.
@@ -221,12 +224,14 @@ class TrainConfig:
     dagger_envs: int = 8
     dagger_beta: float = 0.5
     dagger_share: float = 0.0
+    dagger_roads: str = "carla"
     init_from: str = ""
 
     def validate(self) -> None:
         """Raises :class:`ConfigError` for a value out of its range."""
         _choice("train.label", self.label, LABELS)
         _choice("train.device", self.device, ("cpu", "cuda"))
+        _choice("train.dagger_roads", self.dagger_roads, PROTOCOL_CHOICES["roads"])
         _positive(self, "train", ("steps", "batch_size", "micro_batch", "stats_samples"))
         _positive(self, "train", ("lr", "checkpoint_minutes", "log_every", "keep_checkpoints"))
         if self.batch_size % self.micro_batch:

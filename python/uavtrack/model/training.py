@@ -313,7 +313,7 @@ def _dagger_round(state: TrainState, config: Config, agg: Any) -> None:
     learner.load_state_dict({k: v.cpu() for k, v in state.ema.shadow.items()}, strict=True)
     policy = TorchPolicy(learner, config.name)
     seed = config.seed * STEP_SEED + state.step
-    agg.add(rollout(policy, t.dagger_steps, t.dagger_envs, seed, t.dagger_beta))
+    agg.add(rollout(policy, t.dagger_steps, t.dagger_envs, seed, t.dagger_beta, roads=t.dagger_roads))
 
 
 def _rounds_before(step: int, every: int) -> int:

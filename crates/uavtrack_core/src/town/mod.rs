@@ -68,11 +68,12 @@ impl RoadSource {
     }
 }
 
-/// The presets' source: still the procedural grid, on which the bundled model was trained and
-/// every published result was measured, until they are redone on CARLA's towns.
+/// The presets' source: CARLA's road networks, on which the bundled model is trained. The
+/// procedural grid stays a named option (`--roads procedural`), and the source of every spec
+/// recorded before the field existed ([`RoadSource::before_carla`]).
 impl Default for RoadSource {
     fn default() -> Self {
-        RoadSource::Procedural
+        RoadSource::Carla
     }
 }
 
