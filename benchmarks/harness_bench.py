@@ -23,7 +23,7 @@ from sections import write_section  # noqa: E402
 
 import uavtrack  # noqa: E402
 from uavtrack import testing  # noqa: E402
-from uavtrack.suites import build_suite  # noqa: E402
+from uavtrack.benchmark.suites import build_suite  # noqa: E402
 
 
 def run(policy, out: Path, batch: int) -> dict:

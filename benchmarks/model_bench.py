@@ -219,10 +219,10 @@ def efficiency_section(threads: int, iters: int, rounds: int) -> str:
     import onnxruntime as ort
     import torch
 
+    from uavtrack.benchmark.paper import LATENCY_S
     from uavtrack.model import load_config
     from uavtrack.model.export import export_model
     from uavtrack.model.modeling import UavTrackVLA
-    from uavtrack.paper import LATENCY_S
 
     configs = Path(__file__).resolve().parent.parent / "configs"
     names = {"with compression (vla.toml)": "vla.toml",

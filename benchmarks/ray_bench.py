@@ -30,9 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sections import write_section  # noqa: E402
 
 import uavtrack  # noqa: E402
-from uavtrack.distributed import Worker  # noqa: E402
-from uavtrack.policy import PolicyBatch, PolicyInputs  # noqa: E402
-from uavtrack.results import RunWriter  # noqa: E402
+from uavtrack.benchmark.distributed import Worker  # noqa: E402
+from uavtrack.benchmark.policy import PolicyBatch, PolicyInputs  # noqa: E402
+from uavtrack.benchmark.results import RunWriter  # noqa: E402
 
 CPUS = 2
 CALLS = 300

@@ -29,12 +29,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from uavtrack.env import TrackingEnv
+from uavtrack.benchmark.env import TrackingEnv
+from uavtrack.benchmark.plots import OUTLINE_COLOR, outline_box
+from uavtrack.benchmark.policy import PolicyBatch
+from uavtrack.benchmark.protocol import CHOICES
+from uavtrack.benchmark.specs import DISTANCES, SEEN_TOWNS, TARGET_TYPES
 from uavtrack.model.attention import FusionAttention, overlay, tile_rows
-from uavtrack.plots import OUTLINE_COLOR, outline_box
-from uavtrack.policy import PolicyBatch
-from uavtrack.protocol import CHOICES
-from uavtrack.specs import DISTANCES, SEEN_TOWNS, TARGET_TYPES
 
 CAPTION_PX = 16
 # The attention ratios: on the target's box and on its mirror image, over every step with the

@@ -8,9 +8,9 @@ import sys
 import pytest
 
 import uavtrack
+from uavtrack.benchmark.suites import build_suite
 from uavtrack.cli import main
 from uavtrack.errors import InvalidParameterError, UnknownTownError
-from uavtrack.suites import build_suite
 
 SMALL = {"targets": ["vehicle"], "distances": ["close"], "episodes_per_cell": 1}
 

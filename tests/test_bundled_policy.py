@@ -5,7 +5,8 @@ import json
 import pytest
 
 import uavtrack
-from uavtrack import cli, policy
+from uavtrack import cli
+from uavtrack.benchmark import policy
 from uavtrack.errors import PolicyLoadError
 
 MAX_BUNDLED_BYTES = 30 * 2**20  # the model issue's budget for the package

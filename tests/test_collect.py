@@ -19,6 +19,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from uavtrack import cli
+from uavtrack.benchmark.prompts import zero_shot_prompts
+from uavtrack.benchmark.runs import RunLock
+from uavtrack.benchmark.specs import SEEN_TOWNS, UNSEEN_TOWNS
+from uavtrack.benchmark.suites import build_suite
 from uavtrack.data import (
     COLLECT_META,
     DEFAULT_MIX,
@@ -41,10 +45,6 @@ from uavtrack.errors import (
     RunFolderError,
     RunLockedError,
 )
-from uavtrack.prompts import zero_shot_prompts
-from uavtrack.runs import RunLock
-from uavtrack.specs import SEEN_TOWNS, UNSEEN_TOWNS
-from uavtrack.suites import build_suite
 
 HORIZON = 30
 SMALL = {"episodes": 4, "horizon": HORIZON, "workers": 2, "mix": "expert=0.5,perturbed=0.5"}

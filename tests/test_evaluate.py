@@ -7,6 +7,8 @@ from PIL import Image
 
 import uavtrack
 from uavtrack import OnnxPolicy, cli, testing
+from uavtrack.benchmark.harness import noise_rng
+from uavtrack.benchmark.suites import build_suite
 from uavtrack.errors import (
     InvalidParameterError,
     PolicyContractError,
@@ -14,8 +16,6 @@ from uavtrack.errors import (
     PolicyRuntimeError,
     RunExistsError,
 )
-from uavtrack.harness import noise_rng
-from uavtrack.suites import build_suite
 
 # Two short episodes keep the harness tests fast; the full suites run in the slow tests.
 SMALL = {"targets": ["vehicle", "pedestrian"], "distances": ["close"], "episodes_per_cell": 1}
@@ -361,7 +361,7 @@ def test_report_sets_the_papers_numbers_beside_a_run(tmp_path, capsys):
 def test_add_metadata_makes_an_export_compliant_and_self_contained(tmp_path):
     import onnx
 
-    from uavtrack.contract import add_metadata, word_level_tokenizer
+    from uavtrack.benchmark.contract import add_metadata, word_level_tokenizer
 
     bare = testing.broken_policy(tmp_path / "bare.onnx", "no-metadata")
     exported = tmp_path / "exported.onnx"  # as torch.onnx.export leaves it: weights in a side file

@@ -11,11 +11,11 @@ from PIL import Image
 
 import uavtrack
 from uavtrack import cli
+from uavtrack.benchmark.paper import paper_runs
+from uavtrack.benchmark.plots import cell_chart
+from uavtrack.benchmark.results import EvaluationResults
+from uavtrack.benchmark.tables import overall_table, town_table, zero_shot_group_table
 from uavtrack.errors import InvalidParameterError, SpecError
-from uavtrack.paper import paper_runs
-from uavtrack.plots import cell_chart
-from uavtrack.results import EvaluationResults
-from uavtrack.tables import overall_table, town_table, zero_shot_group_table
 
 Z = 1.959964
 

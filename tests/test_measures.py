@@ -10,9 +10,9 @@ from PIL import Image
 
 import uavtrack
 from uavtrack import _core
-from uavtrack.measure_tables import slices_sr_table, slices_table
-from uavtrack.plots import OUTLINE_COLOR, OUTLINE_MARGIN, EpisodeVideo
-from uavtrack.results import build_summary
+from uavtrack.benchmark.measure_tables import slices_sr_table, slices_table
+from uavtrack.benchmark.plots import OUTLINE_COLOR, OUTLINE_MARGIN, EpisodeVideo
+from uavtrack.benchmark.results import build_summary
 
 MEASURES = (
     "mean_tracked_distance",
@@ -225,7 +225,7 @@ def test_a_policy_that_ignores_the_distance_word_shows_in_the_slices_table():
 
 
 def test_summaries_without_measures_get_no_slices_tables():
-    from uavtrack.results import summary_tables
+    from uavtrack.benchmark.results import summary_tables
 
     old = {"suite": "seen", "by_cell": {}, "by_town_cell": {}}
     names = [t.name for t in summary_tables([("paper", old)])]

@@ -7,8 +7,8 @@ import pytest
 
 import uavtrack
 from uavtrack import _core, cli
+from uavtrack.benchmark.paired import paired_table
 from uavtrack.errors import InvalidParameterError
-from uavtrack.paired import paired_table
 
 
 def episodes(suite, tracked, successes=None, skip=()):
@@ -102,17 +102,17 @@ def test_runs_of_one_policy_are_told_apart_by_their_folders(tmp_path, capsys):
         folder, name = run.split("/")
         uavtrack.evaluate("hover", out=tmp_path / folder, run=name, progress=False, **small)
     loaded = [
-        uavtrack.results.EvaluationResults.load(tmp_path / r)
+        uavtrack.benchmark.results.EvaluationResults.load(tmp_path / r)
         for r in ("before/hover-seen", "after/hover-seen", "after/hover-again")
     ]
-    assert uavtrack.results.display_names(loaded) == [
+    assert uavtrack.benchmark.results.display_names(loaded) == [
         str(tmp_path / "before/hover-seen"),
         str(tmp_path / "after/hover-seen"),
         "hover-again",
     ]
-    assert uavtrack.results.display_names(loaded[2:]) == ["hover"]
+    assert uavtrack.benchmark.results.display_names(loaded[2:]) == ["hover"]
     unseen = uavtrack.evaluate("hover", "unseen", out=tmp_path, progress=False, **small)
-    assert uavtrack.results.display_names([loaded[0], unseen]) == ["hover", "hover"]
+    assert uavtrack.benchmark.results.display_names([loaded[0], unseen]) == ["hover", "hover"]
     out = tmp_path / "report"
     runs = [str(loaded[0].run_dir), str(loaded[2].run_dir)]
     assert cli.main(["report", *runs, "--out", str(out)]) == 0

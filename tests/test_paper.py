@@ -16,8 +16,8 @@ import pytest
 
 import uavtrack
 from uavtrack import cli
-from uavtrack.paper import paper_runs
-from uavtrack.paper_tables import (
+from uavtrack.benchmark.paper import paper_runs
+from uavtrack.benchmark.paper_tables import (
     ABLATION,
     ABLATION_MODEL,
     SEEN_MAPS,
@@ -25,7 +25,7 @@ from uavtrack.paper_tables import (
     TOWN_TABLES,
     UNSEEN_MAPS,
 )
-from uavtrack.specs import DISTANCES, SEEN_TOWNS, TARGET_TYPES, UNSEEN_TOWNS
+from uavtrack.benchmark.specs import DISTANCES, SEEN_TOWNS, TARGET_TYPES, UNSEEN_TOWNS
 
 HORIZON = 500
 HALF_LAST_DIGIT = 0.005 + 1e-9  # two printed decimals, with room for float error
@@ -37,7 +37,7 @@ SUITE_TOWNS = {"seen": SEEN_TOWNS, "unseen": UNSEEN_TOWNS}
 CELLS = [f"{t}/{d}" for t in TARGET_TYPES for d in DISTANCES]
 BOTH = ("atf", "sr")
 # The seen cells whose pooled (ATF, SR) no per-town counts reproduce, as printed in the paper
-# (see uavtrack.paper_tables), each with the metrics that still pool when taken alone:
+# (see uavtrack.benchmark.paper_tables), each with the metrics that still pool when taken alone:
 # WALL-OSS's pooled Ped. Suitable SR of 2.44 % over towns of 0 %, three more pooled cells of
 # tab:seen_maps, and the whole seen row of the ablation model.
 NOT_POOLING = {

@@ -5,9 +5,9 @@ import pytest
 
 import uavtrack
 from uavtrack import cli
+from uavtrack.benchmark.prompts import ZERO_SHOT_TABLE, parse_base
+from uavtrack.benchmark.suites import build_suite
 from uavtrack.errors import InvalidParameterError
-from uavtrack.prompts import ZERO_SHOT_TABLE, parse_base
-from uavtrack.suites import build_suite
 
 
 def test_vocabulary_has_176_instructions_split_136_40():

@@ -5,9 +5,7 @@ import pytest
 
 import uavtrack
 from uavtrack import _core
-from uavtrack.cli import main
-from uavtrack.errors import InvalidParameterError, ProtocolMismatchError
-from uavtrack.protocol import (
+from uavtrack.benchmark.protocol import (
     CONSTANTS,
     HORIZON_STEPS,
     PAPER_LATENCY_S,
@@ -17,7 +15,9 @@ from uavtrack.protocol import (
     protocol_label,
     resolve_protocol,
 )
-from uavtrack.suites import build_suite
+from uavtrack.benchmark.suites import build_suite
+from uavtrack.cli import main
+from uavtrack.errors import InvalidParameterError, ProtocolMismatchError
 
 
 def _keyed(episodes):
@@ -167,7 +167,7 @@ def test_report_refuses_to_mix_protocols(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "different protocols" in err and "under default" in err and "under strict" in err
     with pytest.raises(ProtocolMismatchError):
-        uavtrack.results.summary_tables(
+        uavtrack.benchmark.results.summary_tables(
             [("a", {"protocol": preset("default")}), ("b", {"protocol": preset("strict")})]
         )
 

@@ -19,14 +19,14 @@ ray = pytest.importorskip("ray")
 
 import uavtrack  # noqa: E402
 from uavtrack import cli  # noqa: E402
+from uavtrack.benchmark.distributed import RayConfig, active_sessions  # noqa: E402
+from uavtrack.benchmark.policy import PolicyBatch, PolicyInputs  # noqa: E402
 from uavtrack.data import collect  # noqa: E402
-from uavtrack.distributed import RayConfig, active_sessions  # noqa: E402
 from uavtrack.errors import (  # noqa: E402
     InvalidParameterError,
     PolicyRuntimeError,
     WorkerLostError,
 )
-from uavtrack.policy import PolicyBatch, PolicyInputs  # noqa: E402
 from uavtrack.testing import broken_policy, velocity_policy  # noqa: E402
 
 pytestmark = pytest.mark.ray

@@ -42,7 +42,10 @@ def test_python_api_without_ray(no_ray: None, tmp_path: Path) -> None:
 
 
 def test_import_uavtrack_does_not_import_ray() -> None:
-    code = "import sys, uavtrack, uavtrack.data, uavtrack.distributed; print('ray' in sys.modules)"
+    code = (
+        "import sys, uavtrack, uavtrack.data, uavtrack.benchmark.distributed; "
+        "print('ray' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

@@ -11,12 +11,12 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from uavtrack.benchmark.env import TrackingEnv
 from uavtrack.data import Hdf5Reader, LeRobotReader, collect, open_dataset, replay
 from uavtrack.data import hdf5 as h5
 from uavtrack.data import lerobot as lr
 from uavtrack.data.reader import _to_numpy
 from uavtrack.data.video import decode_mp4, encode_mp4
-from uavtrack.env import TrackingEnv
 from uavtrack.errors import DatasetReadError
 
 HORIZON = 30

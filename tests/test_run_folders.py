@@ -11,9 +11,9 @@ import pytest
 
 import uavtrack
 from uavtrack import cli, testing
+from uavtrack.benchmark.results import EvaluationResults
+from uavtrack.benchmark.runs import RunLock, dumps
 from uavtrack.errors import DamagedRunError, DamagedRunWarning, RunFolderError, RunLockedError
-from uavtrack.results import EvaluationResults
-from uavtrack.runs import RunLock, dumps
 
 SMALL = {"targets": ["vehicle", "pedestrian"], "distances": ["close"], "episodes_per_cell": 1}
 CLI_SMALL = ["--targets", "vehicle,pedestrian", "--distances", "close", "--episodes-per-cell", "1"]
@@ -255,7 +255,8 @@ def test_the_lock_goes_with_a_killed_process(run, capsys):
         [
             sys.executable,
             "-c",
-            "import sys, time; from pathlib import Path; from uavtrack.runs import RunLock\n"
+            "import sys, time; from pathlib import Path\n"
+            "from uavtrack.benchmark.runs import RunLock\n"
             "lock = RunLock(Path(sys.argv[1])).__enter__(); print('held', flush=True)\n"
             "time.sleep(60)",
             str(run),

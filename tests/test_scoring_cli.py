@@ -3,8 +3,8 @@ import json
 import pytest
 
 import uavtrack
+from uavtrack.benchmark.suites import build_suite
 from uavtrack.cli import main
-from uavtrack.suites import build_suite
 
 
 def test_expert_tracks_hover_loses():

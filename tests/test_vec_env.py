@@ -40,7 +40,7 @@ def test_batched_and_single_step_dicts_have_the_same_fields():
     singles = [_core.World(t, 5, True) for t in texts]
     pairs = [(vec.observation(), [w.observation() for w in singles])]
     turn = np.zeros((25, 4), np.float32)
-    turn[:, 3] = uavtrack.env.action_space().high[:, 3]
+    turn[:, 3] = uavtrack.benchmark.env.action_space().high[:, 3]
     for _ in range(25):
         chunks = vec.expert_actions()
         chunks[2] = turn

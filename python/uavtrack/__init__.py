@@ -10,14 +10,14 @@ from __future__ import annotations
 from . import errors
 from ._core import Town, camera_model, project_points, relative_pose
 from ._core import __version__ as __version__
-from .env import ENV_ID, TrackingEnv, VecEnv, check_env, register_envs
-from .harness import evaluate
-from .onnx_policy import OnnxPolicy
-from .policy import BuiltinPolicy, Policy, PolicyBatch, PolicyInputs, load_policy
-from .prompts import Prompt, all_prompts, seen_prompts, zero_shot_prompts
-from .results import EvaluationResults
-from .scoring import BUILTIN_POLICIES, run_builtin, summarize
-from .specs import (
+from .benchmark.env import ENV_ID, TrackingEnv, VecEnv, check_env, register_envs
+from .benchmark.harness import evaluate
+from .benchmark.onnx_policy import OnnxPolicy
+from .benchmark.policy import BuiltinPolicy, Policy, PolicyBatch, PolicyInputs, load_policy
+from .benchmark.prompts import Prompt, all_prompts, seen_prompts, zero_shot_prompts
+from .benchmark.results import EvaluationResults
+from .benchmark.scoring import BUILTIN_POLICIES, run_builtin, summarize
+from .benchmark.specs import (
     ALL_TOWNS,
     DISTANCES,
     SEEN_TOWNS,
@@ -28,7 +28,7 @@ from .specs import (
     sample_spec,
     spec_to_json,
 )
-from .suites import SUITES, Episode, build_suite
+from .benchmark.suites import SUITES, Episode, build_suite
 
 Env = TrackingEnv
 

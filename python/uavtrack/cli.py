@@ -12,12 +12,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from .benchmark.protocol import CHOICES, PRESETS, START_READINGS, describe, resolve_protocol
+from .benchmark.scoring import BUILTIN_POLICIES, run_builtin, summarize
+from .benchmark.specs import DISTANCES, TARGET_TYPES, resolve_towns
+from .benchmark.suites import SUITES
+from .benchmark.tables import overall_table
 from .errors import DamagedRunWarning, InvalidParameterError, PolicyRuntimeError, UavTrackError
-from .protocol import CHOICES, PRESETS, START_READINGS, describe, resolve_protocol
-from .scoring import BUILTIN_POLICIES, run_builtin, summarize
-from .specs import DISTANCES, TARGET_TYPES, resolve_towns
-from .suites import SUITES
-from .tables import overall_table
 
 # The dataset formats of `uavtrack collect` (uavtrack.data.FORMATS, without importing it).
 DATASET_FORMATS: tuple[str, ...] = ("lerobot", "hdf5")
@@ -86,7 +86,7 @@ def _protocol_args(p: argparse.ArgumentParser) -> None:
 
 
 def _ray_arg(p: argparse.ArgumentParser, what: str) -> None:
-    """``--ray [ADDRESS]``: a new local cluster, ``auto`` or an address (uavtrack.distributed)."""
+    """``--ray [ADDRESS]``: a new local Ray cluster, ``auto`` or a cluster's address."""
     p.add_argument(
         "--ray",
         nargs="?",
@@ -120,7 +120,7 @@ def _protocol(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_run_expert(args: argparse.Namespace) -> int:
     """Runs built-in policies over the seen and unseen suites and prints SR / ATF per cell."""
-    from .suites import build_suite
+    from .benchmark.suites import build_suite
 
     suites = {"seen": ("seen",), "unseen": ("unseen",), "all": ("seen", "unseen")}
     if args.towns not in suites:
@@ -224,7 +224,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from PIL import Image
 
     from . import _core
-    from .specs import sample_spec
+    from .benchmark.specs import sample_spec
 
     spec = sample_spec(args.town, args.seed, args.target, args.distance, roads=args.roads)
     if args.sun_altitude is not None:
@@ -252,7 +252,7 @@ def _interval(ci: list[float] | None, scale: float = 1.0) -> str:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     """Evaluates a policy on a suite and prints the paper's tables."""
-    from .harness import evaluate
+    from .benchmark.harness import evaluate
 
     results = evaluate(
         args.policy,
@@ -322,14 +322,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Sets several runs side by side in the paper's tables."""
-    from .paired import paired_table
-    from .results import EvaluationResults, display_names, summary_tables
+    from .benchmark.paired import paired_table
+    from .benchmark.results import EvaluationResults, display_names, summary_tables
 
     loaded = [EvaluationResults.load(r) for r in args.runs]
     names = display_names(loaded)
     runs = [(name, r.summary) for name, r in zip(names, loaded, strict=True)]
     if args.paper:
-        from .paper import paper_runs
+        from .benchmark.paper import paper_runs
 
         # Per-town paper rows only for the towns the runs cover, not every town of the suite.
         towns = {t for _, s in runs for t in s.get("by_town_cell", {})}
@@ -351,7 +351,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_prompts(args: argparse.Namespace) -> int:
     """Lists the 176 instructions with their split and group."""
-    from .prompts import all_prompts
+    from .benchmark.prompts import all_prompts
 
     prompts = [p for p in all_prompts() if args.split in (None, p.split)]
     if args.json:

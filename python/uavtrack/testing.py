@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from .contract import CONTRACT_VERSION, META_CONTRACT, META_NAME, META_TOKENIZER
-from .contract import word_level_tokenizer as _tokenizer
+from .benchmark.contract import CONTRACT_VERSION, META_CONTRACT, META_NAME, META_TOKENIZER
+from .benchmark.contract import word_level_tokenizer as _tokenizer
 
 TICK_S = 0.04  # one control tick at 25 Hz
 OPSET = 17

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .. import _core
-from ..protocol import describe, protocol_label
+from ..benchmark.protocol import describe, protocol_label
 
 if TYPE_CHECKING:
     from .collect import CollectConfig

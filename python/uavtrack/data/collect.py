@@ -27,6 +27,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .. import _core
+from ..benchmark.protocol import resolve_protocol
+from ..benchmark.runs import LOCK, RunLock, write_json
+from ..benchmark.specs import SEEN_TOWNS, UNSEEN_TOWNS, resolve_towns
 from ..checks import SEED_MAX, THREADS_MAX, check_bool, check_int, check_names
 from ..errors import (
     DatasetExistsError,
@@ -37,16 +40,13 @@ from ..errors import (
     RunFolderError,
     RunLockedError,
 )
-from ..protocol import resolve_protocol
-from ..runs import LOCK, RunLock, write_json
-from ..specs import SEEN_TOWNS, UNSEEN_TOWNS, resolve_towns
 from .card import write_card
 from .episode import SOURCES, EpisodeWriter, RecordedEpisode, Staged, record_episodes
 from .hdf5 import Hdf5Writer
 from .lerobot import LeRobotWriter
 
 if TYPE_CHECKING:
-    from ..distributed import RayConfig
+    from ..benchmark.distributed import RayConfig
 
 # The formats `--format` accepts; a writer of the EpisodeWriter protocol per name.
 WRITERS: dict[str, Callable[[], EpisodeWriter[Any]]] = {
@@ -306,7 +306,8 @@ class Collector:
         self.config = config
         self.workers = workers
         self.progress = progress
-        # Where episodes are recorded: the core's pool here, or Ray workers (uavtrack.distributed).
+        # Where episodes are recorded: the core's pool here, or Ray workers
+        # (uavtrack.benchmark.distributed).
         self.recorder = recorder
         self.batch = 2 * workers if batch is None else batch
         self.writers: list[EpisodeWriter[Any]] = [WRITERS[f]() for f in config.formats]
@@ -518,7 +519,7 @@ def collect(
     config = make_config(**kwargs)
     ray_config = None
     if ray is not None and ray is not False:
-        from ..distributed import resolve_ray
+        from ..benchmark.distributed import resolve_ray
 
         ray_config = resolve_ray(ray)
     if check_bool("shared_out", shared_out) and ray_config is None:
@@ -542,7 +543,7 @@ def collect(
     try:
         resuming = _prepare_folder(root, config, resume, overwrite)
         if ray_config is not None:
-            from ..distributed import RaySession
+            from ..benchmark.distributed import RaySession
 
             with RaySession(ray_config) as session:
                 shared = (root.resolve(), config.formats) if shared_out else None

@@ -26,8 +26,8 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from .. import _core
+from ..benchmark.protocol import TICKS_PER_STEP
 from ..errors import InternalError
-from ..protocol import TICKS_PER_STEP
 
 # The paper's two (the quantised expert and its perturbed twin) and ours, `wander`: the clean
 # expert holding a slowly drifting offset from its viewpoint and from facing the target.

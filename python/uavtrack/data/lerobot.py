@@ -35,9 +35,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ..benchmark.protocol import CHUNK_LEN, POLICY_FRAME
+from ..benchmark.runs import dumps, write_json
 from ..errors import DamagedRunError
-from ..protocol import CHUNK_LEN, POLICY_FRAME
-from ..runs import dumps, write_json
 from .episode import RecordedEpisode, remove_uncommitted, tmp_dir
 from .stats import episode_stats, image_stats, serialize
 from .video import encode_mp4, video_info

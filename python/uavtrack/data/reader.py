@@ -31,8 +31,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ..benchmark.protocol import CHUNK_LEN
 from ..errors import DatasetReadError
-from ..protocol import CHUNK_LEN
 from . import lerobot as lr
 from .frames import FrameSource, Mode
 from .samples import SampleReader

@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..protocol import HISTORY_FRAMES
+from ..benchmark.protocol import HISTORY_FRAMES
 
 
 class FrameProvider(Protocol):

@@ -24,10 +24,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from PIL import Image
 
+from ..benchmark.onnx_policy import OnnxPolicy
+from ..benchmark.policy import PolicyBatch
+from ..benchmark.protocol import HISTORY_FRAMES
 from ..errors import PolicyContractError
-from ..onnx_policy import OnnxPolicy
-from ..policy import PolicyBatch
-from ..protocol import HISTORY_FRAMES
 
 if TYPE_CHECKING:
     import onnx

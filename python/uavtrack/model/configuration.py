@@ -24,8 +24,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from ..benchmark.protocol import CHOICES as PROTOCOL_CHOICES
 from ..errors import InvalidParameterError
-from ..protocol import CHOICES as PROTOCOL_CHOICES
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -35,7 +35,7 @@ else:  # pragma: no cover - Python 3.10 reads TOML with the tomli backport
 TEXT_ENCODERS = ("minilm", "static")
 VISION_STAGES = ("stride8", "stride16", "stride32", "head")
 LABELS = ("actions", "plan")
-POLICY_FRAME = 224  # the harness's frame side (uavtrack.protocol.POLICY_FRAME)
+POLICY_FRAME = 224  # the harness's frame side (uavtrack.benchmark.protocol.POLICY_FRAME)
 
 
 class ConfigError(InvalidParameterError):

@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ..env import VecEnv
-from ..policy import PolicyBatch
-from ..specs import SEEN_TOWNS
+from ..benchmark.env import VecEnv
+from ..benchmark.policy import PolicyBatch
+from ..benchmark.specs import SEEN_TOWNS
 from .features import BackboneSession
 from .modeling import VisualEncoder
 from .policy import TorchPolicy

@@ -17,8 +17,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..benchmark.protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, POLICY_FRAME, STATE_DIM
 from ..errors import InvalidParameterError
-from ..protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, POLICY_FRAME, STATE_DIM
 
 REQUIRED_KEYS = ("images", "state", "actions", "instruction")
 
@@ -50,7 +50,7 @@ class SyntheticDataset:
     """
 
     def __init__(self, rows: int = 64, seed: int = 0, episode_length: int = 16) -> None:
-        from ..prompts import seen_prompts
+        from ..benchmark.prompts import seen_prompts
 
         self.rows, self.seed, self.episode_length = rows, seed, episode_length
         self.prompts = [p.text for p in seen_prompts()]

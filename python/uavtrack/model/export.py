@@ -25,9 +25,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ..contract import META_NAME, add_metadata
+from ..benchmark.contract import META_NAME, add_metadata
+from ..benchmark.protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, POLICY_FRAME, STATE_DIM
 from ..errors import UavTrackError
-from ..protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, POLICY_FRAME, STATE_DIM
 from .configuration import Config
 from .modeling import UavTrackVLA
 from .text import tokenizer_json

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..protocol import HISTORY_FRAMES
+from ..benchmark.protocol import HISTORY_FRAMES
 from .datasets import TrainingDataset, dataset_fingerprint
 from .modeling import VisualEncoder
 

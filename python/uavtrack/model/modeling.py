@@ -29,7 +29,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ..protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, STATE_DIM, TARGET_POSE_DIM
+from ..benchmark.protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, STATE_DIM, TARGET_POSE_DIM
 from .configuration import POLICY_FRAME, ModelConfig
 from .layers import Attention, Block, Mlp, key_bias, sincos_grid, sincos_time
 from .normalization import Normalizer

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ..protocol import ACTION_DIM, CHUNK_LEN, STATE_DIM, TARGET_POSE_DIM
+from ..benchmark.protocol import ACTION_DIM, CHUNK_LEN, STATE_DIM, TARGET_POSE_DIM
 
 STD_FLOOR = 1e-3  # a feature that never changes (vz in a flat town) is not divided by ~0
 SHAPES: dict[str, tuple[int, ...]] = {

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..policy import PolicyBatch, PolicyInputs
+from ..benchmark.policy import PolicyBatch, PolicyInputs
 from .modeling import UavTrackVLA
 
 

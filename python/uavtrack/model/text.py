@@ -63,7 +63,7 @@ def prompt_token_ids(tokenizer_text: str) -> list[int]:
     """The sorted token ids that the 176 instructions use, with the special tokens."""
     from tokenizers import Tokenizer
 
-    from ..prompts import all_prompts
+    from ..benchmark.prompts import all_prompts
 
     tok = Tokenizer.from_str(tokenizer_text)
     ids = {PAD_ID, UNK_ID, CLS_ID, SEP_ID}

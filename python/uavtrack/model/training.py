@@ -23,8 +23,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from ..benchmark.onnx_policy import pad_tokens
 from ..errors import InvalidParameterError
-from ..onnx_policy import pad_tokens
 from .augment import augment
 from .checkpoint import LATEST, load_checkpoint, optimizer_state, save_checkpoint
 from .configuration import Config, load_config
@@ -313,7 +313,9 @@ def _dagger_round(state: TrainState, config: Config, agg: Any) -> None:
     learner.load_state_dict({k: v.cpu() for k, v in state.ema.shadow.items()}, strict=True)
     policy = TorchPolicy(learner, config.name)
     seed = config.seed * STEP_SEED + state.step
-    agg.add(rollout(policy, t.dagger_steps, t.dagger_envs, seed, t.dagger_beta, roads=t.dagger_roads))
+    agg.add(
+        rollout(policy, t.dagger_steps, t.dagger_envs, seed, t.dagger_beta, roads=t.dagger_roads)
+    )
 
 
 def _rounds_before(step: int, every: int) -> int:

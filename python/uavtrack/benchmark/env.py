@@ -14,9 +14,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import _core
-from .checks import THREADS_MAX, check_bool, check_int, check_names
-from .errors import (
+from .. import _core
+from ..checks import THREADS_MAX, check_bool, check_int, check_names
+from ..errors import (
     EpisodeNotRunningError,
     InvalidActionError,
     InvalidParameterError,
@@ -490,8 +490,8 @@ def register_envs() -> None:
     if ENV_ID not in gym.registry:
         gym.register(
             ENV_ID,
-            entry_point="uavtrack.env:TrackingEnv",
-            vector_entry_point="uavtrack.env:VecEnv",
+            entry_point="uavtrack.benchmark.env:TrackingEnv",
+            vector_entry_point="uavtrack.benchmark.env:VecEnv",
         )
 
 

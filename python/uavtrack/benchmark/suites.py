@@ -19,8 +19,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from .checks import check_int, check_names
-from .errors import InvalidParameterError
+from ..checks import check_int, check_names
+from ..errors import InvalidParameterError
 from .prompts import zero_shot_prompts
 from .protocol import resolve_protocol
 from .specs import (
@@ -118,7 +118,7 @@ def build_suite(
             prompt for zero-shot; with `towns`, only those towns' share of them is kept.
         quick: The quick preset: 2 episodes per cell (1 per prompt for zero-shot).
         seed: The suite seed; the same seed gives the same episodes, bit for bit.
-        protocol: A preset name or protocol dict (see :mod:`uavtrack.protocol`).
+        protocol: A preset name or protocol dict (see :mod:`uavtrack.benchmark.protocol`).
         **overrides: Protocol readings changed on top of `protocol` (horizon, d_min, fov, ...).
 
     Raises:

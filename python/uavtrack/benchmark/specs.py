@@ -6,8 +6,8 @@ import json
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from . import _core
-from .checks import SEED_MAX, check_int, check_names
+from .. import _core
+from ..checks import SEED_MAX, check_int, check_names
 from .protocol import resolve_protocol
 
 TARGET_TYPES: tuple[str, ...] = ("vehicle", "pedestrian")
@@ -37,7 +37,7 @@ def sample_spec(
         target_type: ``"vehicle"`` or ``"pedestrian"``.
         distance: ``"close"``, ``"suitable"`` or ``"far"``.
         protocol: A preset name (``"default"``, ``"strict"``) or a protocol dict; the spec
-            records it (see :mod:`uavtrack.protocol`).
+            records it (see :mod:`uavtrack.benchmark.protocol`).
         phrase: Ask for a target with this attribute phrase (a seen phrase, for example
             ``"red bicycle"``; a plain ``"vehicle"`` or ``"pedestrian"`` takes any actor of
             the type). An episode without such an actor is a :class:`SamplingError`.
@@ -76,7 +76,7 @@ def resolve_towns(towns: str | Iterable[str]) -> list[str]:
     Raises:
         UnknownTownError: a name is not a known town.
     """
-    from .errors import UnknownTownError
+    from ..errors import UnknownTownError
 
     if isinstance(towns, str):
         named = {"seen": SEEN_TOWNS, "unseen": UNSEEN_TOWNS, "all": ALL_TOWNS}

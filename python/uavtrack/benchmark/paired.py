@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from . import _core
+from .. import _core
 from .tables import Table, tex_escape
 
 HEADER = [

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidParameterError, PolicyContractError, PolicyLoadError, PolicyRuntimeError
 from .contract import META_NAME, META_TOKENIZER, check_session, load_tokenizer
-from .errors import InvalidParameterError, PolicyContractError, PolicyLoadError, PolicyRuntimeError
 from .policy import BUNDLED_POLICIES, PolicyBatch, PolicyInputs
 from .scoring import BUILTIN_POLICIES
 

@@ -19,9 +19,9 @@ import json
 from collections.abc import Mapping
 from typing import Any
 
-from . import _core
-from .checks import check_int
-from .errors import InvalidParameterError
+from .. import _core
+from ..checks import check_int
+from ..errors import InvalidParameterError
 
 CONSTANTS: dict[str, Any] = dict(_core.protocol_constants())
 

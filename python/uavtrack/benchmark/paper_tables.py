@@ -2,7 +2,7 @@
 
 Transcribed from the LaTeX source of "UAV-Track VLA: Embodied Aerial Tracking via
 Vision-Language-Action Models"; numbers are exactly as printed (a printed ``130`` is ``130``,
-SR in per cent), with no corrections. :mod:`uavtrack.paper` turns them into run summaries.
+SR in per cent), with no corrections. :mod:`uavtrack.benchmark.paper` turns them into run summaries.
 
 Consistency with the pooled tables (checked in ``tests/test_paper.py``): the pooled numbers are
 episode-weighted means of the per-town ones (pooled SR = all successes / all episodes, pooled

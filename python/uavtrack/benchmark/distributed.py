@@ -36,8 +36,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from .checks import THREADS_MAX, check_int
-from .errors import InvalidParameterError, RayUnavailableError, WorkerLostError
+from ..checks import THREADS_MAX, check_int
+from ..errors import InvalidParameterError, RayUnavailableError, WorkerLostError
 from .policy import BuiltinPolicy, Policy
 from .suites import Episode
 
@@ -98,7 +98,7 @@ def resolve_ray(value: bool | str | RayConfig | None) -> RayConfig | None:
     else:
         raise InvalidParameterError(
             f"invalid ray {value!r}; expected True or 'local' (a new local cluster), 'auto', "
-            "an address such as 'HOST:6379', or a uavtrack.distributed.RayConfig"
+            "an address such as 'HOST:6379', or a uavtrack.benchmark.distributed.RayConfig"
         )
     if config.num_cpus is not None:
         check_int("ray num_cpus", config.num_cpus, 1, THREADS_MAX)
@@ -231,9 +231,9 @@ class Worker:
         the episodes' keys), the heavy files are written there (:func:`write_media`) and only
         the small arrays come back.
         """
-        from .data.collect import as_recorded_episode
-        from .data.episode import record_episodes
-        from .data.media import write_media
+        from ..data.collect import as_recorded_episode
+        from ..data.episode import record_episodes
+        from ..data.media import write_media
 
         try:
             recs = record_episodes(specs, sources, self.threads, native=native)

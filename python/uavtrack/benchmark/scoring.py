@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from . import _core
-from .checks import THREADS_MAX, check_int
-from .errors import InvalidParameterError
+from .. import _core
+from ..checks import THREADS_MAX, check_int
+from ..errors import InvalidParameterError
 from .specs import Spec, spec_to_json
 
 BUILTIN_POLICIES: tuple[str, ...] = ("expert", "perturbed", "wander", "hover")

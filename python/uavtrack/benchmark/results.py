@@ -9,7 +9,7 @@ A run directory holds
 * ``summary.json`` and ``tables/`` (Markdown, CSV, LaTeX), rewritten at the end of a run;
 * ``.lock``: the folder's lock, held by the ``evaluate`` writing it.
 
-How damaged or partial files are read (and which are rebuilt) is in :mod:`uavtrack.runs`.
+How damaged or partial files are read (and which are rebuilt) is in :mod:`uavtrack.benchmark.runs`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DamagedRunError, InvalidParameterError, ProtocolMismatchError, SpecError
+from ..errors import DamagedRunError, InvalidParameterError, ProtocolMismatchError, SpecError
 from .measure_tables import slices_sr_table, slices_table
 from .protocol import describe
 from .runs import (
@@ -265,7 +265,7 @@ class EvaluationResults:
 
         A damaged ``summary.json`` is rebuilt, with a
         :class:`~uavtrack.errors.DamagedRunWarning`; latency lines count once per committed
-        episode (:func:`uavtrack.runs.committed_timings`).
+        episode (:func:`uavtrack.benchmark.runs.committed_timings`).
 
         Raises:
             InvalidParameterError: `run_dir` holds no run.

@@ -2,8 +2,8 @@
 
 From "UAV-Track VLA: Embodied Aerial Tracking via Vision-Language-Action Models": the seen and
 unseen tables, the ablation "w/o Aux Head" and the appendix's per-town tables (all transcribed
-in :mod:`uavtrack.paper_tables`), "Inference Efficiency Comparison" and "Normalized Performance
-Impact of Single-Variable Prompt Substitution". They were measured in CARLA, not in this
+in :mod:`uavtrack.benchmark.paper_tables`), "Inference Efficiency Comparison" and "Normalized
+Performance Impact of Single-Variable Prompt Substitution". They were measured in CARLA, not in this
 engine's city: read them as the paper's reference points, not as scores of the same episodes.
 """
 
@@ -65,7 +65,7 @@ def town_cells(row: TownRow) -> dict[str, dict[str, Any]]:
     """One per-town table row as a summary's cells (``"vehicle/close"`` -> ATF, SR, episodes).
 
     Args:
-        row: (Vehicle, Pedestrian) values of :data:`uavtrack.paper_tables.TOWN_TABLES`.
+        row: (Vehicle, Pedestrian) values of :data:`uavtrack.benchmark.paper_tables.TOWN_TABLES`.
     """
     cells = {}
     for target, values in zip(TARGET_TYPES, row, strict=True):

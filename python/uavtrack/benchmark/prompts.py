@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass
 from functools import cache
 
-from . import _core
+from .. import _core
 
 SPLITS: tuple[str, ...] = ("seen", "zero-shot")
 # The zero-shot table's substitution groups, as the core defines them (protocol.rs).
@@ -249,7 +249,7 @@ def parse_base(prompt: str) -> tuple[str, str]:
     Raises:
         InvalidParameterError: `prompt` does not follow the base template.
     """
-    from .errors import InvalidParameterError
+    from ..errors import InvalidParameterError
 
     m = _BASE.match(prompt)
     if not m:

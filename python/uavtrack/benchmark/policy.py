@@ -15,7 +15,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from .errors import InvalidParameterError, PolicyRuntimeError
+from ..errors import InvalidParameterError, PolicyRuntimeError
 from .protocol import ACTION_DIM, CHUNK_LEN
 from .scoring import BUILTIN_POLICIES
 
@@ -31,13 +31,13 @@ def bundled_policy_path(name: str) -> Path:
     Raises:
         PolicyLoadError: `name` is not bundled, or its file is missing from this installation.
     """
-    from .errors import PolicyLoadError
+    from ..errors import PolicyLoadError
 
     if name not in BUNDLED_POLICIES:
         raise PolicyLoadError(
             f"unknown bundled policy {name!r}; expected one of {', '.join(BUNDLED_POLICIES)}"
         )
-    path = Path(__file__).parent / "policies" / BUNDLED_POLICIES[name]
+    path = Path(__file__).parents[1] / "policies" / BUNDLED_POLICIES[name]  # uavtrack/policies/
     if not path.is_file():
         raise PolicyLoadError(
             f"the bundled policy {name!r} is missing from this installation ({path}); "

@@ -9,7 +9,7 @@ step together and the policy sees one batched call per step.
 Every finished episode is appended and flushed to ``episodes.jsonl`` at once, so a killed run
 loses nothing finished and ``resume=True`` runs only what is missing. All arguments and the run
 folder are checked before anything is written; the folder's lock keeps a second ``evaluate``
-out while one runs (:mod:`uavtrack.runs`).
+out while one runs (:mod:`uavtrack.benchmark.runs`).
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import _core
-from .checks import SEED_MAX, THREADS_MAX, check_bool, check_int
-from .errors import (
+from .. import _core
+from ..checks import SEED_MAX, THREADS_MAX, check_bool, check_int
+from ..errors import (
     InvalidParameterError,
     PolicyRuntimeError,
     ProtocolMismatchError,
@@ -379,9 +379,9 @@ def evaluate(
         videos: Record the first `videos` episodes run as GIFs in ``videos/`` (latency mode).
         outline: Outline the target's projected box in the videos.
         progress: Show a progress bar with live SR and ATF.
-        protocol: ``"default"``, ``"strict"`` or a protocol dict (:mod:`uavtrack.protocol`);
-            recorded in ``run.json`` and ``summary.json``.
-        ray: Shard the episodes over Ray workers (:mod:`uavtrack.distributed`): True or
+        protocol: ``"default"``, ``"strict"`` or a protocol dict
+            (:mod:`uavtrack.benchmark.protocol`); recorded in ``run.json`` and ``summary.json``.
+        ray: Shard the episodes over Ray workers (:mod:`uavtrack.benchmark.distributed`): True or
             ``"local"`` for a new local cluster, ``"auto"``, an address, or a ``RayConfig``.
             The run folder, its files and resume are the same as a local run's.
         **protocol_overrides: Readings changed on top of `protocol` (``fov``, ``d_min``,

@@ -1,6 +1,6 @@
 """Run folders on disk: where a run goes, its lock, strict JSON, and reading run files back.
 
-Rules the readers follow (see :mod:`uavtrack.results` for the files themselves):
+Rules the readers follow (see :mod:`uavtrack.benchmark.results` for the files themselves):
 
 * **Committed lines.** ``episodes.jsonl`` and ``latency.jsonl`` are appended one line at a
   time, each ending in a newline. A final line without its newline is what a kill left
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import (
+from ..errors import (
     DamagedRunError,
     DamagedRunWarning,
     InvalidParameterError,
