@@ -2,9 +2,9 @@
 
 The tight loop per step: assemble the :class:`~uavtrack.PolicyBatch` with what the policy
 asks for (4-frame history, state, instructions, seeded noise, the privileged expert), call
-``policy.run``, hand the chunk to the world. The call and the whole step are timed with
-``time.perf_counter_ns``. Latency mode (batch 1) is the default; with ``batch=N`` N worlds
-step together and the policy sees one batched call per step.
+``policy.run``, hand the chunk to the world. The policy call, the world's step and the whole
+step are timed apart with ``time.perf_counter_ns``. Latency mode (batch 1) is the default;
+with ``batch=N`` N worlds step together and the policy sees one batched call per step.
 
 Every finished episode is appended and flushed to ``episodes.jsonl`` at once, so a killed run
 loses nothing finished and ``resume=True`` runs only what is missing. All arguments and the run
