@@ -75,20 +75,22 @@ reference-eval: ## the bundled model, the procedural-trained one and hover on th
 # procedural towns (configs/vla-procedural.toml), 2-4 h each, evaluated there beside that model.
 ABLATIONS := no-aux-head no-language no-temporal-compression
 ABLATION_RUNS := $(foreach v,$(ABLATIONS),results/procedural/uavtrack-vla-$(v)-SUITE)
+# Each variant's export lives beside its training record, so a fresh clone evaluates them without training.
+ABLATION_ONNX = docs/training/uavtrack-vla-$$v/uavtrack-vla-$$v.onnx
 ON_PROCEDURAL := --roads procedural --out results/procedural --resume --no-progress
 
-ablations: ## needs [train]: collect the procedural towns' 150,000 frames, train and export the three variants (hours; every step resumes)
+ablations: ## needs [train]: collect the procedural towns' 150,000 frames, train and export the three variants into docs/training/ (hours; every step resumes)
 	uavtrack collect --out data/train-procedural --frames 150000 --roads procedural --resume
 	for v in $(ABLATIONS); do \
 	  uavtrack train configs/ablation-$$v.toml --out runs/uavtrack-vla-$$v --resume && \
-	  uavtrack export runs/uavtrack-vla-$$v --out runs/uavtrack-vla-$$v.onnx || exit $$?; done
+	  uavtrack export runs/uavtrack-vla-$$v --out $(ABLATION_ONNX) || exit $$?; done
 
 ablation-eval: ## the variants beside the procedural-trained model and hover on the procedural towns' suites; tables in docs/results/{procedural,ablations}/
 	for s in seen unseen zero-shot; do \
 	  uavtrack evaluate $(PROCEDURAL) --suite $$s --batch 8 --run uavtrack-vla-$$s $(ON_PROCEDURAL) \
 	  && uavtrack evaluate hover --suite $$s $(ON_PROCEDURAL) || exit $$?; \
 	  for v in $(ABLATIONS); do \
-	    uavtrack evaluate runs/uavtrack-vla-$$v.onnx --suite $$s --batch 8 $(ON_PROCEDURAL) \
+	    uavtrack evaluate $(ABLATION_ONNX) --suite $$s --batch 8 $(ON_PROCEDURAL) \
 	    || exit $$?; done; \
 	  uavtrack report --paper results/procedural/uavtrack-vla-$$s results/procedural/hover-$$s \
 	    --out docs/results/procedural/$$s || exit $$?; \
