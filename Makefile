@@ -85,15 +85,16 @@ ablations: ## needs [train]: collect the procedural towns' 150,000 frames, train
 	  uavtrack train configs/ablation-$$v.toml --out runs/uavtrack-vla-$$v --resume && \
 	  uavtrack export runs/uavtrack-vla-$$v --out $(ABLATION_ONNX) || exit $$?; done
 
-ablation-eval: ## the variants beside the procedural-trained model and hover on the procedural towns' suites; tables in docs/results/{procedural,ablations}/
+ablation-eval: ## the variants beside the procedural-trained model, hover and the expert on the procedural towns' suites; tables in docs/results/{procedural,ablations}/
 	for s in seen unseen zero-shot; do \
 	  uavtrack evaluate $(PROCEDURAL) --suite $$s --batch 8 --run uavtrack-vla-$$s $(ON_PROCEDURAL) \
-	  && uavtrack evaluate hover --suite $$s $(ON_PROCEDURAL) || exit $$?; \
+	  && uavtrack evaluate hover --suite $$s $(ON_PROCEDURAL) \
+	  && uavtrack evaluate expert --suite $$s $(ON_PROCEDURAL) || exit $$?; \
 	  for v in $(ABLATIONS); do \
 	    uavtrack evaluate $(ABLATION_ONNX) --suite $$s --batch 8 $(ON_PROCEDURAL) \
 	    || exit $$?; done; \
 	  uavtrack report --paper results/procedural/uavtrack-vla-$$s results/procedural/hover-$$s \
-	    --out docs/results/procedural/$$s || exit $$?; \
+	    results/procedural/expert-$$s --out docs/results/procedural/$$s || exit $$?; \
 	  uavtrack report --paper results/procedural/uavtrack-vla-$$s \
 	    $(subst SUITE,$$s,$(ABLATION_RUNS)) results/procedural/hover-$$s \
 	    --out docs/results/ablations/$$s || exit $$?; done
