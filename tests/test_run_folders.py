@@ -52,6 +52,17 @@ def run(finished, tmp_path):
 # 1. Run folders ------------------------------------------------------------------------------
 
 
+def test_run_json_records_the_cpu_and_the_numeric_libraries(finished):
+    # A learned policy's episodes are bit for bit only on one CPU and one set of libraries.
+    import numpy
+
+    machine = json.loads((finished / "run.json").read_text())["machine"]
+    assert machine["cpus"] == os.cpu_count()
+    assert machine["versions"]["numpy"] == numpy.__version__
+    assert set(machine["versions"]) == {"numpy", "onnxruntime", "uavtrack"}
+    assert machine["cpu"] is None or machine["cpu"].strip() == machine["cpu"] != ""
+
+
 @pytest.mark.parametrize("layout", ["out-is-file", "out-under-file", "run-is-file"])
 def test_a_file_in_the_way_is_refused_before_anything_is_written(tmp_path, capsys, layout):
     blocker = tmp_path / "blocker"

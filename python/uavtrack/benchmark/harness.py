@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import functools
 import json
-import os
-import platform
 import re
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -46,7 +44,7 @@ from .results import (
     EvaluationResults,
     RunWriter,
 )
-from .runs import RunLock, read_episodes, read_run, run_folder, write_json
+from .runs import RunLock, machine_info, read_episodes, read_run, run_folder, write_json
 from .suites import Episode, build_suite
 
 if TYPE_CHECKING:
@@ -457,7 +455,7 @@ def evaluate(
         },
         "keys": [e.key for e in episodes],
         "batch": batch,
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        "machine": machine_info(),
     }
     with RunLock(run_dir), ExitStack() as stack:
         if overwrite:

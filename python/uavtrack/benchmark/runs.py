@@ -29,8 +29,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import platform
 import warnings
 from collections.abc import Callable, Iterable, Sequence
+from importlib import metadata
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -379,3 +381,44 @@ def read_throughput(path: Path) -> Any:
         )
         return None
     return value.get("throughput")
+
+
+# The libraries whose arithmetic a learned policy's closed loop depends on, to the last bit.
+_NUMERIC_PACKAGES = ("numpy", "onnxruntime", "uavtrack")
+
+
+def machine_info() -> dict[str, Any]:
+    """What a run was computed on, for ``run.json``.
+
+    A learned policy's episodes reproduce bit for bit only on one CPU and one set of numeric
+    libraries (onnxruntime picks its kernels by instruction set), so both are recorded beside
+    the core count: a rerun that differs can then be told apart from a bug.
+
+    Returns:
+        ``cpus``, ``platform``, ``cpu`` (the model name, or ``None`` where the OS does not
+        say) and ``versions`` of the numeric packages installed (``None`` for one missing).
+    """
+    versions: dict[str, str | None] = {}
+    for name in _NUMERIC_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "cpu": _cpu_model(),
+        "versions": versions,
+    }
+
+
+def _cpu_model() -> str | None:
+    """The CPU's model name from /proc/cpuinfo (Linux), else the platform's word for it."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip() or None
+    except OSError:
+        pass
+    return platform.processor() or None
