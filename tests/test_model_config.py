@@ -155,17 +155,17 @@ def test_train_without_torch_says_which_extra_to_install():
 @pytest.mark.parametrize("variant", ["no-aux-head", "no-language", "no-temporal-compression"])
 def test_each_ablation_export_is_its_config_trained_to_the_end(variant):
     """`make ablation-eval` evaluates the committed exports: each must be its config's model."""
-    import onnxruntime as ort
-
     from uavtrack import OnnxPolicy
 
     path = ROOT / "docs" / "training" / f"uavtrack-vla-{variant}" / f"uavtrack-vla-{variant}.onnx"
     config = load_config(ROOT / "configs" / f"ablation-{variant}.toml")
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    recorded = json.loads(session.get_modelmeta().custom_metadata_map["uavtrack.config"])
+    policy = OnnxPolicy(path)  # loads it under the contract, or raises
+    assert policy.name == config.name
+    # uavtrack.model.export.read_metadata would open a second session and needs torch.
+    meta = policy.session.get_modelmeta().custom_metadata_map
+    recorded = json.loads(meta["uavtrack.config"])
     assert recorded["model"] == vars(config.model)
     assert (recorded["name"], recorded["seed"]) == (config.name, config.seed)
     assert recorded["train"]["steps"] == config.train.steps
-    outputs = [o.name for o in session.get_outputs()]
+    outputs = [o.name for o in policy.session.get_outputs()]
     assert ("target_pose" in outputs) == config.model.aux_head
-    assert OnnxPolicy(path).name == config.name
