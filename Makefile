@@ -5,7 +5,7 @@ PYTHON ?= python3
 # '.[train]'); without it, mypy checks the rest of the package (the config module included).
 MYPY_EXCLUDE := $(shell $(PYTHON) -c "import torch" 2>/dev/null || echo "--exclude 'python/uavtrack/model/(?!configuration|__init__)[a-z_]+[.]py$$'")
 
-.PHONY: help install test test-fast test-rust test-python bench lint fmt run clean verify-lerobot \
+.PHONY: help install test test-fast test-rust test-python bench lint fmt run servo-curve clean verify-lerobot \
 	reference-model reference-eval ablations ablation-eval
 
 help: ## list the targets
@@ -46,6 +46,9 @@ lint: ## rustfmt, clippy (warnings are errors), ruff, mypy, stubtest (needs the 
 fmt: ## format Rust and Python sources
 	cargo fmt --all
 	$(PYTHON) -m ruff format python tests benchmarks docs scripts
+
+servo-curve: ## the servo's SR against pose noise beside hover and the bundled model (docs/results/servo/, ~3 min)
+	$(PYTHON) scripts/perception_curve.py --no-progress
 
 run: ## the main job: expert and hover baselines on all towns
 	uavtrack run-expert --episodes-per-cell 20

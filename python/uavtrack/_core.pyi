@@ -32,6 +32,7 @@ __all__ = [
     "protocol_preset",
     "validate_protocol",
     "protocol_constants",
+    "servo_chunks",
     "build_suite",
     "standard_cells",
     "collection_specs",
@@ -212,6 +213,11 @@ def paired_difference_interval(baseline: list[int], other: list[int]) -> tuple[f
 def run_builtin(
     spec_jsons: list[str], policy: str, threads: int = 0, ticks_per_step: int = 5
 ) -> list[dict[str, Any]]: ...
+def servo_chunks(
+    estimates: _F32, previous: _F32, target_types: list[str], distances: list[str]
+) -> _F32:
+    """The servo baseline's chunks ``[B, 25, 4]`` from pose estimates ``[B, 4]`` (NaN: hover)."""
+
 def project_points(uav_pose: list[float] | tuple[float, ...], points: _F32) -> dict[str, Any]: ...
 def camera_model() -> dict[str, Any]: ...
 def relative_pose(

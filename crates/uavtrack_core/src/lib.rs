@@ -18,6 +18,7 @@ pub mod rng;
 pub mod runner;
 pub mod scene;
 pub mod scoring;
+pub mod servo;
 pub mod suite;
 pub mod summary;
 pub mod town;

@@ -1,10 +1,11 @@
 """``uavtrack.evaluate``: run a policy over a suite in closed loop and score it.
 
 The tight loop per step: assemble the :class:`~uavtrack.PolicyBatch` with what the policy
-asks for (4-frame history, state, instructions, seeded noise, the privileged expert), call
-``policy.run``, hand the chunk to the world. The policy call, the world's step and the whole
-step are timed apart with ``time.perf_counter_ns``. Latency mode (batch 1) is the default;
-with ``batch=N`` N worlds step together and the policy sees one batched call per step.
+asks for (4-frame history, state, instructions, seeded noise, the privileged expert and the
+true pose), call ``policy.run``, hand the chunk to the world. The policy call, the world's
+step and the whole step are timed apart with ``time.perf_counter_ns``. Latency mode (batch 1)
+is the default; with ``batch=N`` N worlds step together and the policy sees one batched call
+per step.
 
 Every finished episode is appended and flushed to ``episodes.jsonl`` at once, so a killed run
 loses nothing finished and ``resume=True`` runs only what is missing. All arguments and the run
@@ -160,6 +161,7 @@ def _batch(
     steps: np.ndarray,
     images: Callable[[], np.ndarray | None],
     expert: Callable[[str], np.ndarray],
+    target_pose: np.ndarray,
 ) -> PolicyBatch:
     """The policy's inputs for `runs`, with only the optional parts it asks for."""
     wants = policy.inputs
@@ -171,6 +173,7 @@ def _batch(
         images=images() if wants.images else None,
         noise=np.stack([r.draw_noise() for r in runs]) if wants.noise else None,
         expert=expert if wants.privileged else None,
+        target_pose=target_pose if wants.privileged else None,
     )
 
 
@@ -201,11 +204,12 @@ def _run_loop(
     while not world.done:
         t0 = clock()
         step = np.array([obs["step"]], dtype=np.int64)
-        inputs = _batch(policy, [run], obs["state"][None], step, frames, expert)
+        truth = obs["target_pose"][None]
+        inputs = _batch(policy, [run], obs["state"][None], step, frames, expert, truth)
         t_call = clock()
         actions, pose = run_policy(policy, inputs)
         t1 = clock()
-        _record_pose_error([run], pose, obs["target_pose"][None])
+        _record_pose_error([run], pose, truth)
         t_world = clock()
         obs = world.step(actions[0])
         t2 = clock()
@@ -234,6 +238,7 @@ def _step_rows(
         obs["step"][idx].astype(np.int64),
         lambda: vec.images(rows),
         lambda mode: vec.expert_actions(mode)[idx],
+        obs["target_pose"][idx],
     )
     t_call = clock()
     try:

@@ -3,6 +3,8 @@
 * :func:`cell_chart`: SR and ATF per (target, distance) cell, one bar group per distance, with
   the 95% intervals as error bars;
 * :func:`latency_histogram`: the distribution of step and ``session.run`` times;
+* :func:`perception_curve`: SR against the pose noise of the servo baseline, with other
+  policies' SR as reference lines;
 * :class:`EpisodeVideo`: an animated GIF of an episode as the policy saw it, with the step,
   whether it was tracked and the distance written on each frame, and the target's projected
   box outlined (a target at 40 m is a few pixels of the 224x224 frame).
@@ -140,6 +142,66 @@ def latency_histogram(timings: Sequence[dict[str, Any]], path: str | Path, title
         for j, name in enumerate(counts):
             draw.rectangle([600 + 130 * j, 20, 614 + 130 * j, 34], fill=colors[name])
             draw.text((620 + 130 * j, 19), name, fill=_INK, font=_font(13))
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    img.save(out)
+    return out
+
+
+def perception_curve(
+    curves: dict[str, Sequence[tuple[float, float, tuple[float, float]]]],
+    references: dict[str, float],
+    path: str | Path,
+    title: str = "",
+) -> Path:
+    """Writes a PNG of SR (%) against the servo's pose noise (m), one line per curve.
+
+    Args:
+        curves: Label -> points ``(sigma, sr, (lo, hi))``, SR and its interval as fractions.
+        references: Label -> SR (a fraction) of another policy, drawn as a horizontal line.
+        path: The PNG to write.
+        title: Written above the plot.
+    """
+    img = Image.new("RGB", (900, 480), _PAPER)
+    draw = ImageDraw.Draw(img)
+    draw.text((20, 12), title, fill=_INK, font=_font(18))
+    x0, y0, x1, y1 = 70, 60, 640, 420
+    top = max((s for pts in curves.values() for s, _, _ in pts), default=1.0) or 1.0
+
+    def at(sigma: float, sr: float) -> tuple[float, float]:
+        return x0 + (x1 - x0) * sigma / top, y1 - (y1 - y0) * min(max(sr, 0.0), 1.0)
+
+    for k in range(6):
+        y = y1 - (y1 - y0) * k / 5
+        draw.line([(x0, y), (x1, y)], fill=_GRID)
+        draw.text((x0 - 40, y - 7), f"{20 * k}%", fill=_INK, font=_font(12))
+        x = x0 + (x1 - x0) * k / 5
+        draw.text((x - 10, y1 + 8), f"{top * k / 5:g}", fill=_INK, font=_font(12))
+    draw.text((x0 + 150, y1 + 30), "pose noise sigma (m, per step)", fill=_INK, font=_font(13))
+    palette = [
+        (30, 30, 30), *_COLORS.values(), (130, 130, 130), (120, 170, 220), (240, 180, 120),
+        (60, 150, 60), (200, 40, 160),
+    ]  # fmt: skip
+    legend = 60
+    for i, (label, pts) in enumerate(curves.items()):
+        color = palette[i % len(palette)]
+        xy = [at(s, sr) for s, sr, _ in pts]
+        if len(xy) > 1:
+            draw.line(xy, fill=color, width=3)
+        for (s, _, (lo, hi)), (x, y) in zip(pts, xy, strict=True):
+            draw.line([at(s, lo), at(s, hi)], fill=color, width=1)
+            draw.ellipse([x - 4, y - 4, x + 4, y + 4], fill=color)
+        draw.line([(660, legend + 7), (690, legend + 7)], fill=color, width=3)
+        draw.text((696, legend), label, fill=_INK, font=_font(13))
+        legend += 22
+    for i, (label, sr) in enumerate(references.items()):
+        color = palette[(i + len(curves)) % len(palette)]
+        y = at(0.0, sr)[1]
+        for x in range(x0, x1, 12):  # dashed
+            draw.line([(x, y), (min(x + 6, x1), y)], fill=color, width=2)
+        draw.line([(660, legend + 7), (690, legend + 7)], fill=color, width=1)
+        draw.text((696, legend), f"{label} ({100 * sr:.0f}%)", fill=_INK, font=_font(13))
+        legend += 22
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     img.save(out)

@@ -56,7 +56,8 @@ class PolicyInputs:
         images: The 4-frame camera history (the worlds render only when some policy asks).
         noise: Seeded standard-normal noise ``[B, 25, 4]`` (a flow-matching policy's input),
             drawn from each episode's own stream so that results do not depend on the batch.
-        privileged: Access to the world's expert (``batch.expert``); for baselines only.
+        privileged: Access to the world's expert (``batch.expert``) and the target's true
+            pose (``batch.target_pose``); for baselines only.
     """
 
     images: bool = True
@@ -79,6 +80,8 @@ class PolicyBatch:
         noise: float32 ``[B, 25, 4]``; None unless ``inputs.noise``.
         expert: ``expert(mode)`` gives the privileged expert's chunks ``[B, 25, 4]`` for
             ``"expert"``, ``"perturbed"`` or ``"wander"``; None unless ``inputs.privileged``.
+        target_pose: The target's true pose P_t in the body frame, float32 ``[B, 4]``; None
+            unless ``inputs.privileged``.
     """
 
     state: np.ndarray
@@ -88,6 +91,7 @@ class PolicyBatch:
     images: np.ndarray | None = None
     noise: np.ndarray | None = None
     expert: Callable[[str], np.ndarray] | None = None
+    target_pose: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.keys)
@@ -199,13 +203,19 @@ def load_policy(
 ) -> Policy:
     """A policy from a built-in or bundled name, an ``.onnx`` path, or a :class:`Policy` object.
 
+    Built-in names are :data:`uavtrack.BUILTIN_POLICIES` and the servo baselines
+    (``servo``, ``servo:noise=SIGMA``, ``servo:pose=MODEL``; :mod:`uavtrack.benchmark.servo`).
+
     Raises:
         InvalidParameterError: `policy` is neither a name, a path nor a :class:`Policy`.
     """
     from .onnx_policy import OnnxPolicy
+    from .servo import is_servo_name, load_servo
 
     if isinstance(policy, str) and policy in BUILTIN_POLICIES:
         return BuiltinPolicy(policy)
+    if isinstance(policy, str) and is_servo_name(policy):
+        return load_servo(policy, device=device, threads=threads)
     if isinstance(policy, str) and policy in BUNDLED_POLICIES:
         return OnnxPolicy(bundled_policy_path(policy), device=device, threads=threads)
     if isinstance(policy, str | Path):
@@ -217,7 +227,8 @@ def load_policy(
     why = f"it lacks {', '.join(missing)}" if missing else "its inputs is not a PolicyInputs"
     raise InvalidParameterError(
         f"invalid policy {type(candidate).__name__}: {why}; expected a built-in or bundled "
-        f"name ({', '.join((*BUILTIN_POLICIES, *BUNDLED_POLICIES))}), an .onnx path, or an "
+        f"name ({', '.join((*BUILTIN_POLICIES, 'servo', *BUNDLED_POLICIES))}), an .onnx path, "
+        "or an "
         "object with name, inputs (uavtrack.PolicyInputs) and run(batch) (the uavtrack.Policy "
         "protocol)"
     )
