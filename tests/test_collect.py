@@ -86,7 +86,12 @@ def test_info_json_and_counts_match_the_files(ds: Path) -> None:
     assert cam["info"]["video.codec"] == "h264" and cam["info"]["video.pix_fmt"] == "yuv420p"
     assert fts["action"] == {"dtype": "float32", "shape": [25, 4], "names": ["tick", "axis"]}
     assert fts["action.plan"]["shape"] == [25, 4]
-    for key in ("observation.state", "observation.target_pose", "observation.uav_pose"):
+    for key in (
+        "observation.state",
+        "observation.target_pose",
+        "observation.target_box",
+        "observation.uav_pose",
+    ):
         assert fts[key]["dtype"] == "float32" and fts[key]["shape"] == [4]
         assert len(fts[key]["names"]) == 4
     assert fts["tracked"]["dtype"] == "bool"
@@ -224,6 +229,7 @@ def test_replay_from_the_spec_reproduces_the_episode_bit_for_bit(ds: Path) -> No
         for ours, theirs in (
             ("state", "observation.state"),
             ("target_pose", "observation.target_pose"),
+            ("target_box", "observation.target_box"),
             ("uav_pose", "observation.uav_pose"),
             ("action", "action"),
             ("plan", "action.plan"),
@@ -285,6 +291,10 @@ def test_rows_are_what_the_harness_world_shows_and_the_chunk_it_is_given(ds: Pat
         np.testing.assert_array_equal(obs["target_pose"], rec["target_pose"][t])
         np.testing.assert_array_equal(obs["uav_pose"], rec["uav_pose"][t])
         assert obs["tracked"] == rec["tracked"][t]
+        # The grounding label: the harness's box of the target where it is in view, else zeros.
+        box, in_view = obs["bbox_policy"], obs["in_fov"] and obs["visible_fraction"] > 0
+        want = np.asarray(box if in_view else (0, 0, 0, 0), np.float32)
+        np.testing.assert_array_equal(rec["target_box"][t], want, err_msg=f"row {t}")
         world.step(rec["action"][t])
     assert world.done
     # The letterbox: 224x168 of picture centred in black rows.

@@ -58,6 +58,7 @@ def test_rows_equal_the_recording_bit_for_bit(reader: LeRobotReader, recorded: l
         "actions": "action",
         "plan": "plan",
         "target_pose": "target_pose",
+        "target_box": "target_box",
         "uav_pose": "uav_pose",
     }
     for k, rec in enumerate(recorded):
@@ -285,6 +286,7 @@ def test_hdf5_rows_and_frames_equal_the_recording_bit_for_bit(
             assert b[ours].tobytes() == rec[theirs].tobytes(), ours
         assert b["target_pose"].tobytes() == rec["target_pose"].tobytes()
         assert b["uav_pose"].tobytes() == rec["uav_pose"].tobytes()
+        assert b["target_box"].tobytes() == rec["target_box"].tobytes()
         assert (b["tracked"] == rec["tracked"].astype(bool)).all()
         assert np.array_equal(hdf5.episode_frames(k), rec["frames"])  # lossless
         for t in range(rec["frames"].shape[0]):
@@ -328,6 +330,23 @@ def test_open_dataset_picks_the_format(ds: Path, tmp_path: Path) -> None:
     assert isinstance(open_dataset(only), Hdf5Reader)
     with pytest.raises(ValueError, match="format 'csv'"):
         open_dataset(ds, format="csv")
+
+
+def test_hdf5_files_without_the_target_box_read_all_or_none(ds: Path, tmp_path: Path) -> None:
+    import h5py
+
+    out = tmp_path / "old"
+    shutil.copytree(ds / h5.FOLDER, out / h5.FOLDER)
+    paths = sorted((out / h5.FOLDER).glob("episode_*.hdf5"))
+    with h5py.File(paths[0], "a") as f:
+        del f["TargetBox"]
+    with pytest.raises(DatasetReadError, match=r"TargetBox is in \d+ of the \d+ episode files"):
+        Hdf5Reader(out)
+    for path in paths[1:]:  # a collection written before the column: served without it
+        with h5py.File(path, "a") as f:
+            del f["TargetBox"]
+    old = Hdf5Reader(out)
+    assert "target_box" not in old[0] and "target_pose" in old[0]
 
 
 def test_hdf5_errors_name_the_file(ds: Path, tmp_path: Path) -> None:

@@ -10,7 +10,8 @@
 //! uninterrupted one hold the same episodes.
 //!
 //! Row `t` of a recording is what the policy saw at observation `t` (the current policy frame,
-//! `S_t`, `P_t`, the UAV pose, whether that observation was tracked) and the chunk the expert
+//! `S_t`, `P_t`, the target's box in that frame, the UAV pose, whether that observation was
+//! tracked) and the chunk the expert
 //! chose from it; the last observation, after the episode ended, has no chunk and no row.
 
 use crate::episode::EpisodeSpec;
@@ -21,7 +22,7 @@ use crate::render::{Frame, RenderOptions};
 use crate::runner::pool;
 use crate::scoring::EpisodeResult;
 use crate::suite::{Cell, Slot, SuiteEpisode, SuiteGrid};
-use crate::world::{World, WorldConfig};
+use crate::world::{StepOutput, World, WorldConfig};
 use rayon::prelude::*;
 
 /// The suite name of collection seeds (distinct from `seen`, `unseen` and `zero-shot`).
@@ -95,6 +96,10 @@ pub struct Recording {
     pub plan: Vec<f32>,
     /// `P_t`, the target in the UAV body frame, `[steps, 4]`.
     pub target_pose: Vec<f32>,
+    /// The target's projected box in the row's policy frame (x0, y0, x1, y1 in pixels,
+    /// letterbox included), `[steps, 4]`; all zeros (a box of no size) where the target is not
+    /// in view: outside the camera's field of view, or hidden whole. The grounding head's label.
+    pub target_box: Vec<f32>,
     /// The UAV's absolute pose (x, y, z, yaw), `[steps, 4]`.
     pub uav_pose: Vec<f32>,
     /// Whether observation `t` was tracked (row 0: the start preview).
@@ -135,6 +140,7 @@ pub fn record_episode(
         action: Vec::with_capacity(horizon * CHUNK_LEN * 4),
         plan: Vec::with_capacity(horizon * CHUNK_LEN * 4),
         target_pose: Vec::with_capacity(horizon * 4),
+        target_box: Vec::with_capacity(horizon * 4),
         uav_pose: Vec::with_capacity(horizon * 4),
         tracked: Vec::with_capacity(horizon),
         result: world.result(),
@@ -155,6 +161,7 @@ pub fn record_episode(
         }
         rec.state.extend_from_slice(&obs.state);
         rec.target_pose.extend_from_slice(&obs.target_pose);
+        rec.target_box.extend_from_slice(&visible_box(&obs));
         rec.uav_pose
             .extend_from_slice(&[obs.uav.x, obs.uav.y, obs.uav.z, obs.uav.yaw]);
         rec.tracked.push(obs.score.tracked);
@@ -165,6 +172,15 @@ pub fn record_episode(
     }
     rec.result = world.result();
     Ok(rec)
+}
+
+/// The target's box in the policy frame when it is in view (in the field of view and not
+/// hidden whole), else zeros.
+pub fn visible_box(obs: &StepOutput) -> [f32; 4] {
+    match obs.bbox_policy {
+        Some(b) if obs.score.in_fov && obs.score.visible_fraction > 0.0 => b,
+        _ => [0.0; 4],
+    }
 }
 
 /// Records many episodes in parallel on `threads` threads (0 = all cores); recordings come
@@ -250,6 +266,11 @@ mod tests {
             assert_eq!(rec.frames.len(), n * 224 * 224 * 3);
             assert_eq!(rec.action.len(), n * CHUNK_LEN * 4);
             assert_eq!(rec.plan.len(), rec.action.len());
+            assert_eq!(rec.target_box.len(), n * 4);
+            // The start is in view: its box lies inside the letterboxed 224 x 168 picture.
+            let b = &rec.target_box[..4];
+            assert!(b[0] >= 0.0 && b[0] < b[2] && b[2] <= 224.0, "{b:?}");
+            assert!(b[1] >= 28.0 && b[1] < b[3] && b[3] <= 196.0, "{b:?}");
             // Recording changes nothing of the episode: the same result as the plain run.
             assert_eq!(rec.result, run_episode(&spec, policy, &config).unwrap());
             let again = record_episodes(&[(spec.clone(), mode)], &config, 2, false).unwrap();

@@ -54,6 +54,10 @@ fn to_dict<'py>(py: Python<'py>, r: Recording) -> PyResult<Bound<'py, PyDict>> {
         PyArray1::from_vec(py, r.target_pose).reshape([n, 4])?,
     )?;
     d.set_item(
+        "target_box",
+        PyArray1::from_vec(py, r.target_box).reshape([n, 4])?,
+    )?;
+    d.set_item(
         "uav_pose",
         PyArray1::from_vec(py, r.uav_pose).reshape([n, 4])?,
     )?;
@@ -73,7 +77,7 @@ fn to_dict<'py>(py: Python<'py>, r: Recording) -> PyResult<Bound<'py, PyDict>> {
 
 /// Runs episodes with the built-in expert (`modes[i]`: "expert" or "perturbed") in parallel on
 /// `threads` threads and records every step. Returns one dict per episode, in order: `frames`
-/// uint8 [T, 224, 224, 3], `state` [T, 4], `action` and `plan` [T, 25, 4], `target_pose` and
+/// uint8 [T, 224, 224, 3], `state` [T, 4], `action` and `plan` [T, 25, 4], `target_pose`, `target_box` and
 /// `uav_pose` [T, 4] float32, `tracked` bool [T], `spec_json`, `result_json`; with `native`,
 /// also `native_frames` uint8 [T, 600, 800, 3].
 #[pyfunction]

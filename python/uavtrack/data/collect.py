@@ -469,6 +469,7 @@ def as_recorded_episode(k: int, offset: int, r: dict[str, Any]) -> RecordedEpiso
         action=r["action"],
         plan=r["plan"],
         target_pose=r["target_pose"],
+        target_box=r["target_box"],
         uav_pose=r["uav_pose"],
         tracked=r["tracked"],
         native_frames=r.get("native_frames"),

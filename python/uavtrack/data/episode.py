@@ -73,6 +73,9 @@ class RecordedEpisode:
             `action` before quantisation for ``expert``, the unperturbed answer for
             ``perturbed`` (DART's label).
         target_pose: float32 [T, 4], ``P_t`` (the target in the UAV body frame).
+        target_box: float32 [T, 4], the target's projected box in the policy frame (x0, y0,
+            x1, y1 in pixels of the letterboxed 224x224 frame), all zeros where the target is
+            not in view (outside the field of view or hidden whole): the grounding label.
         uav_pose: float32 [T, 4], the UAV's absolute pose (x, y, z in m, yaw in rad).
         tracked: bool [T], whether observation `t` was tracked (row 0: the start preview).
         native_frames: uint8 [T, 600, 800, 3], the same views at the camera's native size
@@ -91,6 +94,7 @@ class RecordedEpisode:
     action: np.ndarray
     plan: np.ndarray
     target_pose: np.ndarray
+    target_box: np.ndarray
     uav_pose: np.ndarray
     tracked: np.ndarray
     native_frames: np.ndarray | None = None
@@ -149,7 +153,8 @@ def record_episodes(
 
     Returns:
         One dict per episode, in order: the arrays of :class:`RecordedEpisode` (``frames``,
-        ``state``, ``action``, ``plan``, ``target_pose``, ``uav_pose``, ``tracked``), ``spec``
+        ``state``, ``action``, ``plan``, ``target_pose``, ``target_box``, ``uav_pose``,
+        ``tracked``), ``spec``
         and ``result``.
     """
     raw = _core.record_expert_episodes(

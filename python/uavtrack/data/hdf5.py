@@ -12,6 +12,8 @@ Schema (``uavtrack-hdf5/1``), file ``DIR/hdf5/episode_N.hdf5`` for collection ep
     Action                           float32 [T, 25, 4]      the executed chunk (next 25 ticks)
     ActionPlan                       float32 [T, 25, 4]      the expert's continuous plan
     TargetPose                       float32 [T, 4]          P_t (target in the UAV body frame)
+    TargetBox                        float32 [T, 4]          the target's box in cam_high (x0, y0,
+                                                             x1, y1 px; zeros when not in view)
     UAVPose                          float32 [T, 4]          the UAV's absolute pose
     Tracked                          bool [T]                observation t tracked
     attributes                       schema, fps, episode_index, key, source, town, target_type,
@@ -88,6 +90,7 @@ def write_episode(path: Path, episode: RecordedEpisode) -> None:
         f.create_dataset("Action", data=episode.action, **COMPRESSION)
         f.create_dataset("ActionPlan", data=episode.plan, **COMPRESSION)
         f.create_dataset("TargetPose", data=episode.target_pose)
+        f.create_dataset("TargetBox", data=episode.target_box)
         f.create_dataset("UAVPose", data=episode.uav_pose)
         f.create_dataset("Tracked", data=episode.tracked.astype(bool))
         f.attrs["schema"] = SCHEMA

@@ -27,11 +27,14 @@ OPEN_FILES = 16
 DATASETS: dict[str, tuple[str, str, tuple[int, ...]]] = {
     "state": ("State", "float32", (4,)),
     "target_pose": ("TargetPose", "float32", (4,)),
+    "target_box": ("TargetBox", "float32", (4,)),
     "uav_pose": ("UAVPose", "float32", (4,)),
     "actions": ("Action", "float32", (25, 4)),
     "plan": ("ActionPlan", "float32", (25, 4)),
     "tracked": ("Tracked", "bool", ()),
 }
+# Datasets that files written before them lack (all of a collection's files, or none).
+OPTIONAL = frozenset({"target_box"})
 CAMERA = "Observations/Images/cam_high"
 
 
@@ -120,6 +123,8 @@ class Hdf5Reader(SampleReader):
                     n = int(cam.shape[0])
                     shape = tuple(cam.shape[1:])
                     for key, (name, dtype, row) in DATASETS.items():
+                        if key in OPTIONAL and name not in f:
+                            continue
                         d = f[name]
                         if tuple(d.shape) != (n, *row):
                             raise DatasetReadError(
@@ -134,7 +139,13 @@ class Hdf5Reader(SampleReader):
         if len(shape) != 3 or shape[2] != 3:
             raise DatasetReadError(f"{paths[0]}: {CAMERA} of frame shape {shape}")
         self.frame_shape = (int(shape[0]), int(shape[1]), 3)
-        cols = {k: np.concatenate(v) for k, v in parts.items()}
+        for key in OPTIONAL:
+            if 0 < len(parts[key]) < len(paths):
+                raise DatasetReadError(
+                    f"{self.root}: {DATASETS[key][0]} is in {len(parts[key])} of the "
+                    f"{len(paths)} episode files; a collection's files have it all or none"
+                )
+        cols = {k: np.concatenate(v) for k, v in parts.items() if v}
         self.tasks = list(dict.fromkeys(prompts))
         index_of = {t: i for i, t in enumerate(self.tasks)}
         frame_index = np.concatenate([np.arange(n, dtype=np.int64) for n in self.lengths])

@@ -73,6 +73,11 @@ def features() -> dict[str, dict[str, Any]]:
             "names": ["vx", "vy", "vz", "yaw_rate"],
         },
         "observation.target_pose": {"dtype": "float32", "shape": [4], "names": list(_AXES)},
+        "observation.target_box": {
+            "dtype": "float32",
+            "shape": [4],
+            "names": ["x0", "y0", "x1", "y1"],
+        },
         "observation.uav_pose": {"dtype": "float32", "shape": [4], "names": ["x", "y", "z", "yaw"]},
         "action": {"dtype": "float32", "shape": [CHUNK_LEN, 4], "names": ["tick", "axis"]},
         "action.plan": {"dtype": "float32", "shape": [CHUNK_LEN, 4], "names": ["tick", "axis"]},
@@ -166,6 +171,7 @@ def episode_columns(ep: RecordedEpisode, task_index: int) -> dict[str, np.ndarra
     return {
         "observation.state": ep.state,
         "observation.target_pose": ep.target_pose,
+        "observation.target_box": ep.target_box,
         "observation.uav_pose": ep.uav_pose,
         "action": ep.action,
         "action.plan": ep.plan,

@@ -41,6 +41,7 @@ from .samples import SampleReader
 COLUMNS: dict[str, tuple[str, str, tuple[int, ...]]] = {
     "state": ("observation.state", "float32", (4,)),
     "target_pose": ("observation.target_pose", "float32", (4,)),
+    "target_box": ("observation.target_box", "float32", (4,)),
     "uav_pose": ("observation.uav_pose", "float32", (4,)),
     "actions": ("action", "float32", (CHUNK_LEN, 4)),
     "plan": ("action.plan", "float32", (CHUNK_LEN, 4)),
@@ -51,8 +52,11 @@ COLUMNS: dict[str, tuple[str, str, tuple[int, ...]]] = {
     "index": ("index", "int64", ()),
     "task_index": ("task_index", "int64", ()),
 }
-# Columns a dataset may lack (another LeRobot dataset, or one written before the plan).
-OPTIONAL: frozenset[str] = frozenset({"plan", "uav_pose", "tracked", "target_pose"})
+# Columns a dataset may lack (another LeRobot dataset, or one written before the plan or the
+# target's box).
+OPTIONAL: frozenset[str] = frozenset(
+    {"plan", "uav_pose", "tracked", "target_pose", "target_box"}
+)
 
 
 def _jsonl(path: Path) -> list[dict[str, Any]]:

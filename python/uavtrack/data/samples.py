@@ -105,7 +105,8 @@ class SampleReader:
             ``images`` uint8 [4, H, W, 3] (frames t-3 .. t, black before the episode),
             ``image_is_pad`` bool [4], ``state`` float32 [4] (S_t), ``actions`` float32
             [25, 4] (the executed chunk), ``plan`` float32 [25, 4] (the continuous plan, if
-            the dataset has it), ``target_pose`` float32 [4] (P_t), ``uav_pose`` float32 [4],
+            the dataset has it), ``target_pose`` float32 [4] (P_t), ``target_box`` float32 [4]
+            (the target's box in frame t, zeros when not in view), ``uav_pose`` float32 [4],
             ``tracked`` bool, ``instruction`` str, and the ints ``episode_index``,
             ``frame_index``, ``index``, ``task_index`` (``timestamp`` a float).
         """
