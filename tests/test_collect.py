@@ -628,3 +628,22 @@ def test_a_paper_horizon_collection(tmp_path: Path) -> None:
     r = collect(out, episodes=12, workers=os.cpu_count() or 1)
     assert r["episodes"] == 12 and _consistent(out) == 12
     shutil.rmtree(out)
+
+
+def test_the_servo_source_takes_its_share_and_replays(tmp_path: Path) -> None:
+    mix = parse_mix("expert=0.1,perturbed=0.3,wander=0.3,servo=0.3")
+    counts = dict.fromkeys(mix, 0)
+    for k in range(1000):
+        counts[episode_source(k, mix)] += 1
+    assert counts == {"expert": 100, "perturbed": 300, "wander": 300, "servo": 300}
+    assert "servo" not in parse_mix("expert=0.1,wander=0.9")  # older identities unchanged
+    out = tmp_path / "servo"
+    collect(out, episodes=2, horizon=8, mix="perturbed=0.5,servo=0.5")
+    episodes = _jsonl(out / "meta/episodes.jsonl")
+    assert [e["source"] for e in episodes] == ["perturbed", "servo"]
+    e = episodes[1]
+    again = replay(e["spec"], "servo")
+    cols = _episode(out, 1)
+    np.testing.assert_array_equal(again["action"], cols["action"])
+    np.testing.assert_array_equal(again["plan"], cols["action.plan"])
+    assert not np.array_equal(again["action"], replay(e["spec"], "expert")["action"])

@@ -1,5 +1,7 @@
 """The servo baselines: the pursuit controller on the true, a noisy or a learned pose."""
 
+from re import escape as re_escape
+
 import numpy as np
 import pytest
 
@@ -114,3 +116,51 @@ def test_the_controller_binding_checks_its_arrays():
         _core.servo_chunks(nan[:1], nan[:1], ["bus"], ["close"])
     hover = _core.servo_chunks(nan[:1], nan[:1], ["vehicle"], ["close"])
     assert hover.shape == (1, 25, 4) and not hover.any()
+
+
+class Blind:
+    """A model that sees the target at step 0 only, then says "not in view" (NaN)."""
+
+    name = "blind"
+    inputs = PolicyInputs(images=False)
+
+    def run(self, batch):
+        pose = np.full((len(batch), 4), np.nan, np.float32)
+        pose[batch.steps == 0] = (12.0, 1.0, -2.0, 0.0)
+        return np.zeros((len(batch), 25, 4), np.float32), pose
+
+
+def _batch(step, state=(5.0, 0.0, 0.0, 0.0)):
+    return uavtrack.PolicyBatch(
+        state=np.array([state], np.float32),
+        instructions=("Track the red bicycle at a long distance.",),
+        keys=("k",),
+        steps=np.array([step]),
+    )
+
+
+def test_coasting_carries_the_last_estimate_by_the_uavs_motion_then_hovers():
+    servo = ServoPolicy(pose=Blind(), coast=2)
+    assert servo.name == "servo-blind-coast2"
+    _, seen = servo.run(_batch(0))
+    chunks, carried = [], []
+    for step in (1, 2, 3):
+        c, p = servo.run(_batch(step))
+        chunks.append(c)
+        carried.append(p)
+    # 5 m/s forward for 0.2 s: the target 1 m nearer each step, twice; then no estimate.
+    np.testing.assert_allclose(carried[0][0], seen[0] - (1.0, 0, 0, 0), atol=1e-5)
+    np.testing.assert_allclose(carried[1][0], seen[0] - (2.0, 0, 0, 0), atol=1e-5)
+    assert np.isnan(carried[2]).all() and not chunks[2].any() and chunks[1].any()
+    # Without coasting, the first step without an estimate hovers.
+    plain = ServoPolicy(pose=Blind())
+    plain.run(_batch(0))
+    assert not plain.run(_batch(1))[0].any()
+    # A new episode starts afresh.
+    assert np.isfinite(servo.run(_batch(0))[1]).all()
+
+
+@pytest.mark.parametrize("coast", ["-1", "x", "1001", "2.5"])
+def test_bad_coast_values_are_named(coast):
+    with pytest.raises(InvalidParameterError, match=f"invalid servo coast '{re_escape(coast)}'"):
+        uavtrack.load_policy(f"servo:coast={coast}")

@@ -33,6 +33,7 @@ __all__ = [
     "validate_protocol",
     "protocol_constants",
     "servo_chunks",
+    "servo_coast",
     "build_suite",
     "standard_cells",
     "collection_specs",
@@ -217,6 +218,9 @@ def servo_chunks(
     estimates: _F32, previous: _F32, target_types: list[str], distances: list[str]
 ) -> _F32:
     """The servo baseline's chunks ``[B, 25, 4]`` from pose estimates ``[B, 4]`` (NaN: hover)."""
+
+def servo_coast(previous: _F32, states: _F32) -> _F32:
+    """Estimates ``[B, 4]`` carried one step by the UAV's own motion ``S_t`` ``[B, 4]``."""
 
 def project_points(uav_pose: list[float] | tuple[float, ...], points: _F32) -> dict[str, Any]: ...
 def camera_model() -> dict[str, Any]: ...

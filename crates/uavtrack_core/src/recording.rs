@@ -19,8 +19,10 @@ use crate::error::Result;
 use crate::expert::ExpertMode;
 use crate::protocol::{Protocol, CHUNK_LEN};
 use crate::render::{Frame, RenderOptions};
+use crate::rng::Rng;
 use crate::runner::pool;
 use crate::scoring::EpisodeResult;
+use crate::servo::{servo_chunk, ServoGoal};
 use crate::suite::{Cell, Slot, SuiteEpisode, SuiteGrid};
 use crate::world::{StepOutput, World, WorldConfig};
 use rayon::prelude::*;
@@ -77,11 +79,44 @@ pub fn collection_specs(
     })
 }
 
+/// Who flies a recorded episode. Every row is labelled by the clean expert's plan from the
+/// state it reached, whoever flew it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// The expert in one of its modes.
+    Expert(ExpertMode),
+    /// The servo baseline (ours) on the true pose with [`SERVO_SOURCE_NOISE_M`] of noise per
+    /// step: a pursuit's states (the target behind, small, off centre), not the expert's.
+    Servo,
+}
+
+/// The per-step pose noise of the [`Source::Servo`] source, metres (x and y; 0.3 of it on z,
+/// 0.1 radians per metre on the yaw, as `servo:noise=`).
+pub const SERVO_SOURCE_NOISE_M: f32 = 1.0;
+const SERVO_NOISE_AXES: [f32; 4] = [1.0, 1.0, 0.3, 0.1];
+
+impl std::str::FromStr for Source {
+    type Err = crate::CoreError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "servo" => Ok(Self::Servo),
+            _ => s.parse::<ExpertMode>().map(Self::Expert).map_err(|_| {
+                crate::error::invalid(
+                    "source",
+                    format!("{s:?}"),
+                    "\"expert\", \"perturbed\", \"wander\" or \"servo\"",
+                )
+            }),
+        }
+    }
+}
+
 /// One recorded episode: `steps` rows, each array row-major.
 #[derive(Clone, Debug)]
 pub struct Recording {
     pub spec: EpisodeSpec,
-    pub mode: ExpertMode,
+    pub source: Source,
     /// The current policy frame of each row, uint8 `[steps, 224, 224, 3]`.
     pub frames: Vec<u8>,
     /// The same view as the native 800x600 camera frame, uint8 `[steps, 600, 800, 3]`, when
@@ -114,12 +149,12 @@ impl Recording {
     }
 }
 
-/// Runs one episode with the built-in expert `mode` and records every step. The world renders
+/// Runs one episode flown by `source` and records every step. The world renders
 /// its policy feed exactly as the harness's worlds do (`config.images` is forced on); with
 /// `native`, each row's view is also rendered at the camera's native 800x600.
 pub fn record_episode(
     spec: &EpisodeSpec,
-    mode: ExpertMode,
+    source: Source,
     config: &WorldConfig,
     native: bool,
 ) -> Result<Recording> {
@@ -133,7 +168,7 @@ pub fn record_episode(
     let frame_len = s * s * 3;
     let mut rec = Recording {
         spec: spec.clone(),
-        mode,
+        source,
         frames: Vec::with_capacity(horizon * frame_len),
         native_frames: Vec::new(),
         state: Vec::with_capacity(horizon * 4),
@@ -150,6 +185,9 @@ pub fn record_episode(
         ..RenderOptions::default()
     };
     let mut native_frame = Frame::default();
+    let goal = ServoGoal::of(spec.target_type, spec.distance);
+    let mut noise = Rng::stream(spec.seed, "servo-source");
+    let mut previous = None;
     while !world.done() {
         let obs = *world.last();
         if let Some(frame) = world.current_frame() {
@@ -165,7 +203,17 @@ pub fn record_episode(
         rec.uav_pose
             .extend_from_slice(&[obs.uav.x, obs.uav.y, obs.uav.z, obs.uav.yaw]);
         rec.tracked.push(obs.score.tracked);
-        let (chunk, plan) = world.expert_chunk_and_plan(mode);
+        let (chunk, plan) = match source {
+            Source::Expert(mode) => world.expert_chunk_and_plan(mode),
+            Source::Servo => {
+                let estimate: [f32; 4] = std::array::from_fn(|k| {
+                    obs.target_pose[k] + SERVO_SOURCE_NOISE_M * SERVO_NOISE_AXES[k] * noise.normal()
+                });
+                let chunk = servo_chunk(estimate, previous, goal);
+                previous = Some(estimate);
+                (chunk, world.expert_chunk_and_plan(ExpertMode::Expert).1)
+            }
+        };
         rec.action.extend(chunk.iter().flatten());
         rec.plan.extend(plan.iter().flatten());
         world.step(&chunk)?;
@@ -186,7 +234,7 @@ pub fn visible_box(obs: &StepOutput) -> [f32; 4] {
 /// Records many episodes in parallel on `threads` threads (0 = all cores); recordings come
 /// back in the order of `episodes` and are the same for any thread count.
 pub fn record_episodes(
-    episodes: &[(EpisodeSpec, ExpertMode)],
+    episodes: &[(EpisodeSpec, Source)],
     config: &WorldConfig,
     threads: usize,
     native: bool,
@@ -194,7 +242,7 @@ pub fn record_episodes(
     pool(threads)?.install(|| {
         episodes
             .par_iter()
-            .map(|(spec, mode)| record_episode(spec, *mode, config, native))
+            .map(|(spec, source)| record_episode(spec, *source, config, native))
             .collect()
     })
 }
@@ -216,6 +264,19 @@ mod tests {
             horizon: 12,
             ..Protocol::default()
         }
+    }
+
+    /// A short episode of a close vehicle in Town05.
+    fn close_vehicle() -> EpisodeSpec {
+        EpisodeSpec::sample_for(
+            "Town05",
+            3,
+            TargetType::Vehicle,
+            DistanceCategory::Close,
+            &short(),
+            None,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -245,22 +306,14 @@ mod tests {
 
     #[test]
     fn a_recording_replays_the_builtin_policy() {
-        let spec = EpisodeSpec::sample_for(
-            "Town05",
-            3,
-            TargetType::Vehicle,
-            DistanceCategory::Close,
-            &short(),
-            None,
-        )
-        .unwrap();
+        let spec = close_vehicle();
         let config = WorldConfig::default();
         for (mode, policy) in [
             (ExpertMode::Expert, BuiltinPolicy::Expert),
             (ExpertMode::Perturbed, BuiltinPolicy::Perturbed),
             (ExpertMode::Wander, BuiltinPolicy::Wander),
         ] {
-            let rec = record_episode(&spec, mode, &config, false).unwrap();
+            let rec = record_episode(&spec, Source::Expert(mode), &config, false).unwrap();
             let n = rec.steps();
             assert_eq!(n as u32, rec.result.steps);
             assert_eq!(rec.frames.len(), n * 224 * 224 * 3);
@@ -273,13 +326,29 @@ mod tests {
             assert!(b[1] >= 28.0 && b[1] < b[3] && b[3] <= 196.0, "{b:?}");
             // Recording changes nothing of the episode: the same result as the plain run.
             assert_eq!(rec.result, run_episode(&spec, policy, &config).unwrap());
-            let again = record_episodes(&[(spec.clone(), mode)], &config, 2, false).unwrap();
+            let again = record_episodes(&[(spec.clone(), Source::Expert(mode))], &config, 2, false)
+                .unwrap();
             assert_eq!(again[0].frames, rec.frames);
             assert_eq!(again[0].action, rec.action);
             // Both modes store the clean expert's continuous plan: not the quantised chunk,
             // not the perturbed one.
             assert_ne!(rec.plan, rec.action, "the executed chunk equals the plan");
         }
+    }
+
+    #[test]
+    fn the_servo_source_flies_a_pursuit_labelled_by_the_expert() {
+        let spec = close_vehicle();
+        let config = WorldConfig::default();
+        let rec = record_episode(&spec, Source::Servo, &config, false).unwrap();
+        let expert =
+            record_episode(&spec, Source::Expert(ExpertMode::Expert), &config, false).unwrap();
+        assert_eq!(rec.source, "servo".parse::<Source>().unwrap());
+        assert_ne!(rec.action, expert.action, "the servo flies, not the expert");
+        assert_ne!(rec.plan, rec.action, "labelled by the expert's plan");
+        let again = record_episode(&spec, Source::Servo, &config, false).unwrap();
+        assert_eq!((again.action, again.frames), (rec.action, rec.frames));
+        assert!("hover".parse::<Source>().is_err());
     }
 
     #[test]
@@ -297,8 +366,9 @@ mod tests {
         )
         .unwrap();
         let config = WorldConfig::default();
-        let plain = record_episode(&spec, ExpertMode::Expert, &config, false).unwrap();
-        let rec = record_episode(&spec, ExpertMode::Expert, &config, true).unwrap();
+        let plain =
+            record_episode(&spec, Source::Expert(ExpertMode::Expert), &config, false).unwrap();
+        let rec = record_episode(&spec, Source::Expert(ExpertMode::Expert), &config, true).unwrap();
         assert!(plain.native_frames.is_empty());
         assert_eq!(rec.native_frames.len(), rec.steps() * 600 * 800 * 3);
         // Rendering the native view changes nothing else.

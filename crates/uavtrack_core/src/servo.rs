@@ -85,6 +85,24 @@ pub fn servo_chunk(pose: [f32; 4], previous: Option<[f32; 4]>, goal: ServoGoal) 
     chunk
 }
 
+/// An estimate carried through a step without a new one: `previous` (body frame at t-1) seen
+/// from the body frame at t, after the UAV moved by `state` (`S_t`, the body velocity and yaw
+/// rate over that step). The target is taken to stand still: a coasted estimate is a
+/// prediction for a few steps, not a track.
+pub fn coast(previous: [f32; 4], state: [f32; 4]) -> [f32; 4] {
+    let [vx, vy, vz, yaw_rate] = state;
+    let turn = yaw_rate * ESTIMATE_DT_S;
+    let (s, c) = turn.sin_cos();
+    let x = previous[0] - vx * ESTIMATE_DT_S;
+    let y = previous[1] - vy * ESTIMATE_DT_S;
+    [
+        c * x + s * y,
+        -s * x + c * y,
+        previous[2] - vz * ESTIMATE_DT_S,
+        crate::geometry::wrap_angle(previous[3] - turn),
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -140,6 +158,24 @@ mod tests {
         let pose = [20.0, 0.0, -2.64, 0.0];
         let stale = servo_chunk(pose, Some([f32::INFINITY; 4]), CLOSE_VEHICLE);
         assert_eq!(stale, servo_chunk(pose, None, CLOSE_VEHICLE));
+    }
+
+    #[test]
+    fn a_coasted_estimate_follows_the_uavs_own_motion() {
+        // Flying forward at 5 m/s for 0.2 s brings a target 10 m ahead to 9 m.
+        let ahead = coast([10.0, 0.0, -2.0, 0.0], [5.0, 0.0, 0.0, 0.0]);
+        assert!(
+            (ahead[0] - 9.0).abs() < 1e-6 && ahead[1].abs() < 1e-6,
+            "{ahead:?}"
+        );
+        // Turning left by 90 degrees puts a target that was ahead on the right.
+        let turn = std::f32::consts::FRAC_PI_2 / ESTIMATE_DT_S;
+        let right = coast([10.0, 0.0, -2.0, 0.0], [0.0, 0.0, 0.0, turn]);
+        assert!(
+            right[0].abs() < 1e-4 && (right[1] + 10.0).abs() < 1e-4,
+            "{right:?}"
+        );
+        assert!((right[3] + std::f32::consts::FRAC_PI_2).abs() < 1e-5);
     }
 
     #[test]

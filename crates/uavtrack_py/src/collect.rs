@@ -6,8 +6,8 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use uavtrack_core::episode::EpisodeSpec;
-use uavtrack_core::expert::ExpertMode;
 use uavtrack_core::protocol::{Protocol, CAMERA_HEIGHT, CAMERA_WIDTH, CHUNK_LEN, POLICY_FRAME};
+use uavtrack_core::recording::Source;
 use uavtrack_core::recording::{collection_specs as core_specs, record_episodes, Recording};
 use uavtrack_core::{CoreError, Result};
 
@@ -75,7 +75,7 @@ fn to_dict<'py>(py: Python<'py>, r: Recording) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
-/// Runs episodes with the built-in expert (`modes[i]`: "expert" or "perturbed") in parallel on
+/// Runs episodes flown by `modes[i]` ("expert", "perturbed", "wander" or "servo") in parallel on
 /// `threads` threads and records every step. Returns one dict per episode, in order: `frames`
 /// uint8 [T, 224, 224, 3], `state` [T, 4], `action` and `plan` [T, 25, 4], `target_pose`, `target_box` and
 /// `uav_pose` [T, 4] float32, `tracked` bool [T], `spec_json`, `result_json`; with `native`,
@@ -101,7 +101,7 @@ pub fn record_expert_episodes<'py>(
         let episodes = spec_jsons
             .iter()
             .zip(&modes)
-            .map(|(s, m)| Ok((EpisodeSpec::from_json(s)?, m.parse::<ExpertMode>()?)))
+            .map(|(s, m)| Ok((EpisodeSpec::from_json(s)?, m.parse::<Source>()?)))
             .collect::<Result<Vec<_>>>()?;
         let config = config(ticks_per_step, true, false);
         config.validate()?;

@@ -40,6 +40,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(protocol::validate_protocol, m)?)?;
     m.add_function(wrap_pyfunction!(protocol::protocol_constants, m)?)?;
     m.add_function(wrap_pyfunction!(servo::servo_chunks, m)?)?;
+    m.add_function(wrap_pyfunction!(servo::servo_coast, m)?)?;
     m.add_function(wrap_pyfunction!(suite::build_suite, m)?)?;
     m.add_function(wrap_pyfunction!(suite::standard_cells, m)?)?;
     collect::register(m)?;

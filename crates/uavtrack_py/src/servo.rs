@@ -2,12 +2,12 @@
 
 use crate::errors::IntoPyResult;
 use crate::gil::enter_core;
-use numpy::{PyArray1, PyArray3, PyArrayMethods, PyReadonlyArray2};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use uavtrack_core::actors::TargetType;
 use uavtrack_core::protocol::CHUNK_LEN;
 use uavtrack_core::scoring::DistanceCategory;
-use uavtrack_core::servo::{servo_chunk, ServoGoal};
+use uavtrack_core::servo::{coast, servo_chunk, ServoGoal};
 use uavtrack_core::{CoreError, Result};
 
 fn invalid(name: &str, got: impl std::fmt::Display, expected: &str) -> CoreError {
@@ -67,4 +67,22 @@ pub fn servo_chunks<'py>(
         Ok(flat)
     })?;
     PyArray1::from_vec(py, flat).reshape([n, CHUNK_LEN, 4])
+}
+
+/// Estimates `previous` `[B, 4]` carried one step by the UAV's motion `states` `[B, 4]` (S_t).
+#[pyfunction]
+pub fn servo_coast<'py>(
+    py: Python<'py>,
+    previous: PyReadonlyArray2<'py, f32>,
+    states: PyReadonlyArray2<'py, f32>,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let n = previous.as_array().nrows();
+    let before = rows("previous", &previous, n).py_err(py)?;
+    let motion = rows("states", &states, n).py_err(py)?;
+    let flat: Vec<f32> = before
+        .iter()
+        .zip(&motion)
+        .flat_map(|(p, s)| coast(*p, *s))
+        .collect();
+    PyArray1::from_vec(py, flat).reshape([n, 4])
 }

@@ -13,6 +13,10 @@ avoidance. Where the estimate comes from makes three policies:
   bundled name): a modular policy, the model perceives and the controller acts. Not
   privileged: it reads nothing of the world but what the model returns.
 
+``coast=K`` (with any of them) carries the last estimate through up to K steps without one
+(a NaN row: the model says "not in view"), moved by the UAV's own motion S_t
+(``uavtrack_core::servo::coast``), instead of hovering.
+
 All three take the target type and the distance window from the instruction, by the
 benchmark's 176 prompts (what a reader of the instruction knows).
 """
@@ -33,7 +37,8 @@ SERVO = "servo"
 # Scale of each axis of the pose noise, per metre of SIGMA: x, y, z (m) and yaw (rad).
 NOISE_AXES = np.array([1.0, 1.0, 0.3, 0.1], dtype=np.float32)
 NOISE_MAX_M = 100.0
-OPTIONS = ("noise", "pose")
+OPTIONS = ("noise", "pose", "coast")
+COAST_MAX = 1000
 
 
 def is_servo_name(name: str) -> bool:
@@ -90,12 +95,20 @@ class ServoPolicy:
         noise: Per-step pose noise SIGMA in metres (0: the true pose); privileged.
         pose: A policy whose ``target_pose`` output is the estimate (a modular policy); None
             flies on the true pose.
+        coast: Steps the last estimate is carried through without a new one (0: hover).
 
     Raises:
-        InvalidParameterError: `noise` is not a finite number in [0, 100], or given with `pose`.
+        InvalidParameterError: `noise` is not a finite number in [0, 100], or given with
+            `pose`; `coast` is not an integer in [0, 1000].
     """
 
-    def __init__(self, noise: float = 0.0, pose: Policy | None = None) -> None:
+    def __init__(self, noise: float = 0.0, pose: Policy | None = None, coast: int = 0) -> None:
+        if not (isinstance(coast, int) and 0 <= coast <= COAST_MAX):
+            raise InvalidParameterError(
+                f"invalid servo coast {coast!r}; expected a number of steps in [0, {COAST_MAX}]"
+            )
+        self.coast = coast
+        self._misses: dict[str, int] = {}
         if not (isinstance(noise, int | float) and 0.0 <= float(noise) <= NOISE_MAX_M):
             raise InvalidParameterError(
                 f"invalid servo noise {noise!r}; expected a number of metres in "
@@ -121,15 +134,33 @@ class ServoPolicy:
             self.metadata = {"servo": {"pose": inner}}
             if "sha256" in inner:  # a resumed run checks it is the same model
                 self.metadata["sha256"] = inner["sha256"]
+        if coast:
+            self.name += f"-coast{coast}"
+            self.source += f",coast={coast}"
+        self.metadata["servo"]["coast_steps"] = coast
 
     def run(self, batch: PolicyBatch) -> tuple[np.ndarray, np.ndarray]:
         """The controller's chunks, and the pose estimate it flew on as ``target_pose``."""
-        estimates = self._estimates(batch)
+        estimates = np.array(self._estimates(batch), dtype=np.float32)  # a copy we may edit
         previous = np.full_like(estimates, np.nan)
+        coasting = []
         for i, (key, step) in enumerate(zip(batch.keys, batch.steps, strict=True)):
-            before = self._previous.get(key)
-            if before is not None and step > 0:
-                previous[i] = before
+            before = self._previous.get(key) if step > 0 else None
+            misses = self._misses.get(key, 0) if step > 0 else 0
+            missed = not np.isfinite(estimates[i]).all()
+            self._misses[key] = misses + 1 if missed else 0
+            if before is None or not np.isfinite(before).all():
+                continue
+            if not missed:
+                if not misses:  # no feed-forward across a gap: the target moved unseen
+                    previous[i] = before
+            elif misses < self.coast:
+                coasting.append(i)
+        if coasting:  # carried by the UAV's motion; no feed-forward from a carried estimate
+            rows = np.asarray(coasting)
+            before = np.stack([self._previous[batch.keys[i]] for i in coasting])
+            state = np.ascontiguousarray(batch.state[rows], dtype=np.float32)
+            estimates[rows] = _core.servo_coast(before, state)
         cells = [instruction_cell(text) for text in batch.instructions]
         chunks = _core.servo_chunks(
             estimates, previous, [c[0] for c in cells], [c[1] for c in cells]
@@ -154,7 +185,7 @@ class ServoPolicy:
             )
         truth = np.asarray(batch.target_pose, dtype=np.float32)
         if not self.noise:
-            return truth.copy()
+            return truth
         if batch.noise is None:
             raise InvalidParameterError("servo:noise= needs the batch's seeded noise")
         # The first row of each episode's seeded draw: the same noise whatever the batch.
@@ -176,6 +207,15 @@ def load_servo(name: str, device: str | list[str] = "cpu", threads: int = 0) -> 
         if is_servo_name(options["pose"]):
             raise InvalidParameterError(f"servo:pose= needs a learned model; got {name!r}")
         pose = load_policy(options["pose"], device=device, threads=threads)
+    coast = 0
+    if "coast" in options:
+        text = options["coast"]
+        coast = int(text) if text.isdigit() and len(text) <= 4 else -1
+        if not 0 <= coast <= COAST_MAX:
+            raise InvalidParameterError(
+                f"invalid servo coast {text!r} in {name!r}; expected a number of steps in "
+                f"[0, {COAST_MAX}]"
+            )
     noise = 0.0
     if "noise" in options:
         try:
@@ -187,4 +227,4 @@ def load_servo(name: str, device: str | list[str] = "cpu", threads: int = 0) -> 
                 f"invalid servo noise {options['noise']!r} in {name!r}; expected a number of "
                 f"metres in [0, {NOISE_MAX_M:g}]"
             )
-    return ServoPolicy(noise=noise, pose=pose)
+    return ServoPolicy(noise=noise, pose=pose, coast=coast)

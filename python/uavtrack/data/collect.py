@@ -41,7 +41,14 @@ from ..errors import (
     RunLockedError,
 )
 from .card import write_card
-from .episode import SOURCES, EpisodeWriter, RecordedEpisode, Staged, record_episodes
+from .episode import (
+    OPTIONAL_SOURCES,
+    SOURCES,
+    EpisodeWriter,
+    RecordedEpisode,
+    Staged,
+    record_episodes,
+)
 from .hdf5 import Hdf5Writer
 from .lerobot import LeRobotWriter
 
@@ -91,9 +98,11 @@ def parse_mix(mix: str | Mapping[str, float]) -> dict[str, float]:
             f"invalid mix {mix!r}; expected source=fraction pairs of {', '.join(SOURCES)} "
             "summing to 1, e.g. expert=0.22,perturbed=0.78"
         )
-    # `wander` only where asked for: the mix is part of a collection's identity, and those
-    # collected before it existed must still resume.
-    return {s: float(items.get(s, 0.0)) for s in SOURCES if s != "wander" or items.get(s)}
+    # `wander` and `servo` only where asked for: the mix is part of a collection's identity,
+    # and those collected before they existed must still resume.
+    return {
+        s: float(items.get(s, 0.0)) for s in SOURCES if s not in OPTIONAL_SOURCES or items.get(s)
+    }
 
 
 def _takes_turn(k: int, p: Fraction) -> bool:
@@ -107,15 +116,17 @@ def episode_source(k: int, mix: Mapping[str, float]) -> str:
     ``expert`` iff ``floor((k + 1) p) > floor(k p)`` for the expert fraction ``p`` (read as a
     fraction, denominator <= 10**6), so that every prefix of the collection meets the ratio to
     within one episode. The other episodes are ``wander`` by the same rule, with its share of
-    them, and otherwise ``perturbed``.
+    them, then ``servo`` likewise among the rest, and otherwise ``perturbed``.
     """
-    p = Fraction(mix["expert"]).limit_denominator(10**6)
-    if _takes_turn(k, p):
-        return "expert"
-    # Reached only with p < 1 (at p = 1 every episode takes the expert's turn).
-    wander = Fraction(mix.get("wander", 0.0)).limit_denominator(10**6)
-    j = k - ((k + 1) * p).__floor__()  # this episode's index among the non-expert ones
-    return "wander" if _takes_turn(j, wander / (1 - p)) else "perturbed"
+    left = Fraction(1)
+    for source in ("expert", *OPTIONAL_SOURCES):
+        p = Fraction(mix.get(source, 0.0)).limit_denominator(10**6)
+        if p and _takes_turn(k, p / left):
+            return source
+        # Reached only with p < left (at p = left every episode takes this source's turn).
+        k -= ((k + 1) * p / left).__floor__()  # this episode's index among the rest
+        left -= p
+    return "perturbed"
 
 
 @dataclass(frozen=True)

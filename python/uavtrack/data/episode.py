@@ -29,9 +29,13 @@ from .. import _core
 from ..benchmark.protocol import TICKS_PER_STEP
 from ..errors import InternalError
 
-# The paper's two (the quantised expert and its perturbed twin) and ours, `wander`: the clean
-# expert holding a slowly drifting offset from its viewpoint and from facing the target.
-SOURCES: tuple[str, ...] = ("expert", "perturbed", "wander")
+# The paper's two (the quantised expert and its perturbed twin) and ours: `wander`, the clean
+# expert holding a slowly drifting offset from its viewpoint and from facing the target, and
+# `servo`, the servo baseline on the true pose with 1 m of noise per step (a pursuit's states,
+# labelled by the expert's plan).
+SOURCES: tuple[str, ...] = ("expert", "perturbed", "wander", "servo")
+# The sources a mix names only where asked for (the mix is part of a collection's identity).
+OPTIONAL_SOURCES: tuple[str, ...] = ("wander", "servo")
 
 
 @dataclass(frozen=True)
@@ -60,8 +64,8 @@ class RecordedEpisode:
         episode_index: The episode's number in the collection (0-based, contiguous).
         frame_offset: The global index of its first row (the frames of all earlier episodes).
         key: The collection slot (``collect/Town05/vehicle/close/0003``).
-        source: ``"expert"`` (quantised to the human step sizes), ``"perturbed"`` or
-            ``"wander"``.
+        source: ``"expert"`` (quantised to the human step sizes), ``"perturbed"``,
+            ``"wander"`` or ``"servo"``.
         spec: The episode spec; replaying it with `source` gives these rows bit for bit.
         result: The core's episode result (success, termination, steps, measures...).
         frames: uint8 [T, 224, 224, 3], the current policy frame, letterboxed as the harness

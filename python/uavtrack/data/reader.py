@@ -54,9 +54,7 @@ COLUMNS: dict[str, tuple[str, str, tuple[int, ...]]] = {
 }
 # Columns a dataset may lack (another LeRobot dataset, or one written before the plan or the
 # target's box).
-OPTIONAL: frozenset[str] = frozenset(
-    {"plan", "uav_pose", "tracked", "target_pose", "target_box"}
-)
+OPTIONAL: frozenset[str] = frozenset({"plan", "uav_pose", "tracked", "target_pose", "target_box"})
 
 
 def _jsonl(path: Path) -> list[dict[str, Any]]:
