@@ -164,6 +164,9 @@ def main() -> None:
         "by_cell": {k: {"sr": v["sr"], "atf": v["atf"]} for k, v in summary["by_cell"].items()},
     }
     m["closed_loop"]["beta"] = a.beta
+    keep = ("town", "target_type", "distance", "steps", "tracked_steps", "success")
+    keep += ("termination", "collision", "contact_steps", "lookalikes")
+    m["episodes"] = [{k: r[k] for k in keep} for r in results]
     (out / "flight.json").write_text(json.dumps(m, indent=1) + "\n")
     if a.record:
         np.savez(a.record, **{k: np.asarray(v) for k, v in record.items()})

@@ -51,6 +51,7 @@ def test_pose_noise_is_seeded_per_episode_and_costs_tracking(tmp_path):
     four = uavtrack.evaluate("servo:noise=3", out=tmp_path, run="b4", batch=4, **SMALL)
     assert _scores(one) == _scores(four)
     assert one.summary["policy"]["name"] == "servo-noise3"
+    assert one.summary["policy"]["source"] == "builtin:servo:noise=3"
     mae = [e["target_pose_mae"] for e in one.episodes]
     # Mean absolute error over the four axes of N(0, 3 * [1, 1, 0.3, 0.1]): about 1.45 m.
     assert 1.0 < float(np.mean(mae)) < 1.9, mae
@@ -142,6 +143,7 @@ def _batch(step, state=(5.0, 0.0, 0.0, 0.0)):
 def test_coasting_carries_the_last_estimate_by_the_uavs_motion_then_hovers():
     servo = ServoPolicy(pose=Blind(), coast=2)
     assert servo.name == "servo-blind-coast2"
+    assert servo.source == "builtin:servo:pose=python:test_servo.Blind,coast=2"
     _, seen = servo.run(_batch(0))
     chunks, carried = [], []
     for step in (1, 2, 3):

@@ -121,22 +121,24 @@ class ServoPolicy:
         self.noise = float(noise)
         self.pose = pose
         self._previous: dict[str, np.ndarray] = {}
+        # The source spells the policy's name back: builtin:servo[:noise=..,pose=..,coast=..].
+        options = [f"noise={self.noise:g}"] if self.noise else []
         if pose is None:
             self.name = f"{SERVO}-noise{self.noise:g}" if self.noise else SERVO
-            self.source = f"builtin:{SERVO}" + (f":noise={self.noise:g}" if self.noise else "")
             self.inputs = PolicyInputs(images=False, noise=self.noise > 0, privileged=True)
             self.metadata: dict[str, Any] = {"servo": {"pose": "true", "noise_m": self.noise}}
         else:
             inner = policy_info(pose)
             self.name = f"{SERVO}-{inner['name']}"
-            self.source = f"builtin:{SERVO}:pose={inner['source']}"
+            options.append(f"pose={inner['source']}")
             self.inputs = pose.inputs
             self.metadata = {"servo": {"pose": inner}}
             if "sha256" in inner:  # a resumed run checks it is the same model
                 self.metadata["sha256"] = inner["sha256"]
         if coast:
             self.name += f"-coast{coast}"
-            self.source += f",coast={coast}"
+            options.append(f"coast={coast}")
+        self.source = f"builtin:{SERVO}" + (":" + ",".join(options) if options else "")
         self.metadata["servo"]["coast_steps"] = coast
 
     def run(self, batch: PolicyBatch) -> tuple[np.ndarray, np.ndarray]:
