@@ -76,16 +76,16 @@ reference-eval: ## the bundled model, the procedural-trained one and hover on th
 	    results/hover-$$s --out docs/results/$$s || exit $$?; done
 
 # The dense grounding head (docs/GROUNDING.md): short seen-town episodes that record the
-# target's box, the head trained on the backbone's cached features, an on-line round flown by
-# the head itself (seed 2000), the head retrained with it, then measured along its own flights
-# on validation episodes (seed 1000). Every step resumes.
+# target's box, the head trained on the backbone's cached features (v2), two on-line rounds
+# flown by the head itself (seeds 2000 and 2001; v3, v4), then v4 measured along its own
+# flights on validation episodes (seed 1000). Every step resumes.
 GROUND_MIX := expert=0.1,perturbed=0.3,wander=0.6
 GROUND_SERVO_MIX := perturbed=0.2,wander=0.2,servo=0.6
 GROUND_COLLECT := uavtrack collect --horizon 100 --resume --no-progress
 GROUND_TRAIN := data/ground-a,data/ground-far,data/ground-servo,data/ground-servo-far
 GROUND_VAL := data/ground-val-seen,data/ground-val-seen-far,data/ground-val-seen-servo,data/ground-val-unseen
 
-grounding: ## needs [train]: the grounding head's data, training, on-line round and flights (docs/GROUNDING.md, ~1 h)
+grounding: ## needs [train]: the grounding head's data, training, two on-line rounds and flights (docs/GROUNDING.md, ~1.5 h)
 	$(GROUND_COLLECT) --out data/ground-a --episodes 360 --mix $(GROUND_MIX) --seed 11
 	$(GROUND_COLLECT) --out data/ground-far --episodes 240 --mix $(GROUND_MIX) --seed 12 --start legacy
 	$(GROUND_COLLECT) --out data/ground-servo --episodes 300 --mix $(GROUND_SERVO_MIX) --seed 16
@@ -99,7 +99,12 @@ grounding: ## needs [train]: the grounding head's data, training, on-line round 
 	  --episodes-per-cell 16 --beta 0.3 --record runs/grounding-v2/round-1.npz --out runs/grounding-v2/round-1 --no-progress
 	$(PYTHON) scripts/grounding.py --train $(GROUND_TRAIN),runs/grounding-v2/round-1.npz --val $(GROUND_VAL) \
 	  --out runs/grounding-v3 --no-progress
-	$(PYTHON) scripts/fly_grounding.py runs/grounding-v3 --seed 1000 --no-progress
+	test -f runs/grounding-v3/round-2.npz || $(PYTHON) scripts/fly_grounding.py runs/grounding-v3 --seed 2001 \
+	  --episodes-per-cell 16 --beta 0.3 --record runs/grounding-v3/round-2.npz --out runs/grounding-v3/round-2 --no-progress
+	$(PYTHON) scripts/grounding.py --train $(GROUND_TRAIN),runs/grounding-v2/round-1.npz,runs/grounding-v3/round-2.npz \
+	  --val $(GROUND_VAL) --out runs/grounding-v4 --no-progress
+	$(PYTHON) scripts/fly_grounding.py runs/grounding-v4 --seed 1000 --no-progress
+	$(PYTHON) scripts/fly_grounding.py runs/grounding-v4 --suite unseen --seed 1000 --no-progress
 
 # The paper's ablations (docs/ABLATIONS.md): each variant with the reference recipe on the
 # procedural towns (configs/vla-procedural.toml), 2-4 h each, evaluated there beside that model.
