@@ -169,7 +169,10 @@ def main() -> None:
     m["episodes"] = [{k: r[k] for k in keep} for r in results]
     (out / "flight.json").write_text(json.dumps(m, indent=1) + "\n")
     if a.record:
-        np.savez(a.record, **{k: np.asarray(v) for k, v in record.items()})
+        # Written whole, then renamed: a round cut short leaves no file that looks complete.
+        part = Path(a.record).with_suffix(".part.npz")
+        np.savez(part, **{k: np.asarray(v) for k, v in record.items()})
+        part.replace(a.record)
         print(f"recorded {len(record['labels'])} rows into {a.record}")
     print(json.dumps(m, indent=1))
 
