@@ -105,6 +105,7 @@ grounding: ## needs [train]: the grounding head's data, training, two on-line ro
 	  --val $(GROUND_VAL) --out runs/grounding-v4 --no-progress
 	$(PYTHON) scripts/fly_grounding.py runs/grounding-v4 --seed 1000 --no-progress
 	$(PYTHON) scripts/fly_grounding.py runs/grounding-v4 --suite unseen --seed 1000 --no-progress
+	for s in seen unseen; do $(PYTHON) scripts/evaluate_grounding.py runs/grounding-v4 --suite $$s --no-progress || exit $$?; done
 
 # The paper's ablations (docs/ABLATIONS.md): each variant with the reference recipe on the
 # procedural towns (configs/vla-procedural.toml), 2-4 h each, evaluated there beside that model.

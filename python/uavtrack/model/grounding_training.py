@@ -411,7 +411,8 @@ class GroundingPolicy:
         self.head.eval()
         self.instructions = Instructions()
         self.session = FeatureSession()
-        self.name = f"grounding-{p.name if p.is_dir() else p.stem}"
+        stem = p.name if p.is_dir() else p.stem
+        self.name = stem if stem.startswith("grounding") else f"grounding-{stem}"
         self.source = f"torch:{file}"
         self.inputs = PolicyInputs(images=True)
         self.last_scores = np.zeros((0, ABSENT + 1), np.float32)  # of the latest call
