@@ -15,6 +15,7 @@ __all__ = [
     "ALL_TOWNS",
     "SEEN_TOWNS",
     "UNSEEN_TOWNS",
+    "SERVO_NOISE_AXES",
     "Town",
     "World",
     "VecWorld",
@@ -44,6 +45,7 @@ __version__: str
 ALL_TOWNS: list[str]
 SEEN_TOWNS: list[str]
 UNSEEN_TOWNS: list[str]
+SERVO_NOISE_AXES: list[float]
 
 # Private aliases: stubtest would look for public ones in the extension.
 _F32 = npt.NDArray[np.float32]

@@ -40,7 +40,8 @@ pub enum CoreError {
 
 pub type Result<T> = std::result::Result<T, CoreError>;
 
-pub(crate) fn invalid(name: &str, got: impl std::fmt::Display, expected: &str) -> CoreError {
+/// An [`CoreError::InvalidParameter`]: `name` got `got`, `expected` was expected.
+pub fn invalid(name: &str, got: impl std::fmt::Display, expected: &str) -> CoreError {
     CoreError::InvalidParameter {
         name: name.to_string(),
         got: got.to_string(),

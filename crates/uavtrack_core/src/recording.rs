@@ -11,8 +11,8 @@
 //!
 //! Row `t` of a recording is what the policy saw at observation `t` (the current policy frame,
 //! `S_t`, `P_t`, the target's box in that frame, the UAV pose, whether that observation was
-//! tracked) and the chunk the expert
-//! chose from it; the last observation, after the episode ended, has no chunk and no row.
+//! tracked) and the chunk flown from it; the last observation, after the episode ended, has
+//! no chunk and no row.
 
 use crate::episode::EpisodeSpec;
 use crate::error::Result;
@@ -22,7 +22,7 @@ use crate::render::{Frame, RenderOptions};
 use crate::rng::Rng;
 use crate::runner::pool;
 use crate::scoring::EpisodeResult;
-use crate::servo::{servo_chunk, ServoGoal};
+use crate::servo::{servo_chunk, ServoGoal, NOISE_AXES};
 use crate::suite::{Cell, Slot, SuiteEpisode, SuiteGrid};
 use crate::world::{StepOutput, World, WorldConfig};
 use rayon::prelude::*;
@@ -90,10 +90,9 @@ pub enum Source {
     Servo,
 }
 
-/// The per-step pose noise of the [`Source::Servo`] source, metres (x and y; 0.3 of it on z,
-/// 0.1 radians per metre on the yaw, as `servo:noise=`).
+/// The per-step pose noise of the [`Source::Servo`] source, metres, scaled per axis by
+/// [`NOISE_AXES`] as `servo:noise=` is.
 pub const SERVO_SOURCE_NOISE_M: f32 = 1.0;
-const SERVO_NOISE_AXES: [f32; 4] = [1.0, 1.0, 0.3, 0.1];
 
 impl std::str::FromStr for Source {
     type Err = crate::CoreError;
@@ -207,7 +206,7 @@ pub fn record_episode(
             Source::Expert(mode) => world.expert_chunk_and_plan(mode),
             Source::Servo => {
                 let estimate: [f32; 4] = std::array::from_fn(|k| {
-                    obs.target_pose[k] + SERVO_SOURCE_NOISE_M * SERVO_NOISE_AXES[k] * noise.normal()
+                    obs.target_pose[k] + SERVO_SOURCE_NOISE_M * NOISE_AXES[k] * noise.normal()
                 });
                 let chunk = servo_chunk(estimate, previous, goal);
                 previous = Some(estimate);

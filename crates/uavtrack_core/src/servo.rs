@@ -8,7 +8,9 @@
 //! model perceives, the controller acts).
 
 use crate::actors::TargetType;
-use crate::protocol::{max_distance, CAMERA_MOUNT_BELOW_M, CAMERA_PITCH_DEG, CHUNK_LEN};
+use crate::protocol::{
+    max_distance, CAMERA_MOUNT_BELOW_M, CAMERA_PITCH_DEG, CHUNK_LEN, CONTROL_HZ, TICKS_PER_STEP,
+};
 use crate::scoring::DistanceCategory;
 use crate::world::Chunk;
 
@@ -23,9 +25,12 @@ pub const RANGE_GAIN: f32 = 0.5;
 /// The control ticks over which the yaw error is closed.
 pub const YAW_TICKS: f32 = 5.0;
 /// The observation step of a pose estimate, seconds (5 Hz).
-pub const ESTIMATE_DT_S: f32 = 0.2;
+pub const ESTIMATE_DT_S: f32 = TICKS_PER_STEP as f32 / CONTROL_HZ;
 /// Bound of the relative-velocity feed-forward, m/s.
 pub const MAX_FEED_FORWARD_M_S: f32 = 15.0;
+/// The scale of each axis of a noisy pose (`servo:noise=SIGMA`, the `servo` collection
+/// source), per metre of sigma: x, y and z in metres, the yaw in radians.
+pub const NOISE_AXES: [f32; 4] = [1.0, 1.0, 0.3, 0.1];
 
 /// Where the controller holds the target: `range` metres ahead, `height` metres below the UAV.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,8 +57,8 @@ impl ServoGoal {
 /// The chunk that closes on `goal` from the estimate `pose` (`[dx, dy, dz, dyaw]` of the target
 /// in the body frame); `previous`, the estimate one observation step before, feeds the target's
 /// horizontal relative velocity forward (its vertical motion is small, and the feed-forward
-/// there would add the estimates' noise only). Without a finite estimate it hovers (zeros); a `previous` that is
-/// not finite feeds nothing forward.
+/// there would add the estimates' noise only). Without a finite estimate it hovers (zeros);
+/// a `previous` that is not finite feeds nothing forward.
 pub fn servo_chunk(pose: [f32; 4], previous: Option<[f32; 4]>, goal: ServoGoal) -> Chunk {
     let mut chunk = [[0.0; 4]; CHUNK_LEN];
     if !pose.iter().all(|v| v.is_finite()) {

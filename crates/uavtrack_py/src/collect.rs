@@ -6,10 +6,12 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use uavtrack_core::episode::EpisodeSpec;
+use uavtrack_core::error::invalid;
 use uavtrack_core::protocol::{Protocol, CAMERA_HEIGHT, CAMERA_WIDTH, CHUNK_LEN, POLICY_FRAME};
-use uavtrack_core::recording::Source;
-use uavtrack_core::recording::{collection_specs as core_specs, record_episodes, Recording};
-use uavtrack_core::{CoreError, Result};
+use uavtrack_core::recording::{
+    collection_specs as core_specs, record_episodes, Recording, Source,
+};
+use uavtrack_core::Result;
 
 /// The specs of collection episodes `start .. start + count` over `towns` (JSON: a list of
 /// {key, town, cell, index, spec}), in order; episode `k` depends on (seed, k, towns,
@@ -77,8 +79,8 @@ fn to_dict<'py>(py: Python<'py>, r: Recording) -> PyResult<Bound<'py, PyDict>> {
 
 /// Runs episodes flown by `modes[i]` ("expert", "perturbed", "wander" or "servo") in parallel on
 /// `threads` threads and records every step. Returns one dict per episode, in order: `frames`
-/// uint8 [T, 224, 224, 3], `state` [T, 4], `action` and `plan` [T, 25, 4], `target_pose`, `target_box` and
-/// `uav_pose` [T, 4] float32, `tracked` bool [T], `spec_json`, `result_json`; with `native`,
+/// uint8 [T, 224, 224, 3], `state` [T, 4], `action` and `plan` [T, 25, 4], `target_pose`,
+/// `target_box` and `uav_pose` [T, 4] float32, `tracked` bool [T], `spec_json`, `result_json`; with `native`,
 /// also `native_frames` uint8 [T, 600, 800, 3].
 #[pyfunction]
 #[pyo3(signature = (spec_jsons, modes, threads = 0, ticks_per_step = 5, native = false))]
@@ -92,11 +94,11 @@ pub fn record_expert_episodes<'py>(
 ) -> PyResult<Vec<Bound<'py, PyDict>>> {
     let recordings = enter_core(py, || {
         if modes.len() != spec_jsons.len() {
-            return Err(CoreError::InvalidParameter {
-                name: "modes".into(),
-                got: format!("{} modes", modes.len()),
-                expected: format!("one mode per spec ({})", spec_jsons.len()),
-            });
+            return Err(invalid(
+                "modes",
+                format!("{} modes", modes.len()),
+                &format!("one mode per spec ({})", spec_jsons.len()),
+            ));
         }
         let episodes = spec_jsons
             .iter()

@@ -8,11 +8,12 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use uavtrack_core::actors::TargetType;
 use uavtrack_core::episode::EpisodeSpec;
+use uavtrack_core::error::invalid;
 use uavtrack_core::geometry::{CameraModel, Pose4, Vec3};
 use uavtrack_core::protocol::Protocol;
 use uavtrack_core::runner::{run_episodes, BuiltinPolicy};
 use uavtrack_core::scoring::DistanceCategory;
-use uavtrack_core::{CoreError, Result};
+use uavtrack_core::Result;
 
 /// Samples an episode spec under a protocol (JSON; the default preset if None); returns it as JSON.
 #[pyfunction]
@@ -98,11 +99,11 @@ pub fn project_points<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let view = points.as_array();
     if view.ncols() != 3 {
-        return Err(CoreError::InvalidParameter {
-            name: "points".into(),
-            got: format!("shape {:?}", view.shape()),
-            expected: "float32 array of shape (N, 3)".into(),
-        })
+        return Err(invalid(
+            "points",
+            format!("shape {:?}", view.shape()),
+            "float32 array of shape (N, 3)",
+        ))
         .py_err(py);
     }
     let cam = CameraModel::default();

@@ -22,6 +22,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ALL_TOWNS", uavtrack_core::town::ALL_TOWNS.to_vec())?;
     m.add("SEEN_TOWNS", uavtrack_core::town::SEEN_TOWNS.to_vec())?;
     m.add("UNSEEN_TOWNS", uavtrack_core::town::UNSEEN_TOWNS.to_vec())?;
+    m.add(
+        "SERVO_NOISE_AXES",
+        uavtrack_core::servo::NOISE_AXES.to_vec(),
+    )?;
     m.add_class::<town::PyTown>()?;
     m.add_class::<world::PyWorld>()?;
     m.add_class::<vec_world::PyVecWorld>()?;

@@ -5,18 +5,11 @@ use crate::gil::enter_core;
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use uavtrack_core::actors::TargetType;
+use uavtrack_core::error::invalid;
 use uavtrack_core::protocol::CHUNK_LEN;
 use uavtrack_core::scoring::DistanceCategory;
 use uavtrack_core::servo::{coast, servo_chunk, ServoGoal};
-use uavtrack_core::{CoreError, Result};
-
-fn invalid(name: &str, got: impl std::fmt::Display, expected: &str) -> CoreError {
-    CoreError::InvalidParameter {
-        name: name.into(),
-        got: got.to_string(),
-        expected: expected.into(),
-    }
-}
+use uavtrack_core::Result;
 
 fn rows(name: &str, a: &PyReadonlyArray2<'_, f32>, n: usize) -> Result<Vec<[f32; 4]>> {
     let view = a.as_array();

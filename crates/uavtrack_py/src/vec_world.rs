@@ -8,6 +8,7 @@ use numpy::{PyArray1, PyArray3, PyArray5, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use uavtrack_core::episode::EpisodeSpec;
+use uavtrack_core::error::invalid;
 use uavtrack_core::runner::VecWorld;
 use uavtrack_core::world::{StepOutput, CHUNK_LEN};
 
@@ -100,11 +101,11 @@ impl PyVecWorld {
         let n = self.inner.len();
         let picked: Vec<usize> = indices.unwrap_or_else(|| (0..n).collect());
         if let Some(&bad) = picked.iter().find(|&&i| i >= n) {
-            return Err(uavtrack_core::CoreError::InvalidParameter {
-                name: "indices".into(),
-                got: bad.to_string(),
-                expected: format!("world indices in [0, {n})"),
-            })
+            return Err(invalid(
+                "indices",
+                bad,
+                &format!("world indices in [0, {n})"),
+            ))
             .py_err(py);
         }
         let s = self.inner.worlds[0].config.camera.policy_size as usize;
@@ -129,11 +130,11 @@ impl PyVecWorld {
         let n = self.inner.len();
         match self.inner.worlds.get(index) {
             Some(w) => Ok(serde_json::to_string(&w.result()).unwrap_or_default()),
-            None => Err(uavtrack_core::CoreError::InvalidParameter {
-                name: "index".into(),
-                got: index.to_string(),
-                expected: format!("a world index in [0, {n})"),
-            })
+            None => Err(invalid(
+                "index",
+                index,
+                &format!("a world index in [0, {n})"),
+            ))
             .py_err(py),
         }
     }

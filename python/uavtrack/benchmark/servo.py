@@ -34,8 +34,10 @@ from .policy import Policy, PolicyBatch, PolicyInputs, policy_info, run_policy
 from .prompts import all_prompts
 
 SERVO = "servo"
+# How a servo is named, for messages that list the policies.
+SERVO_USAGE = "servo[:noise=SIGMA,pose=MODEL,coast=K]"
 # Scale of each axis of the pose noise, per metre of SIGMA: x, y, z (m) and yaw (rad).
-NOISE_AXES = np.array([1.0, 1.0, 0.3, 0.1], dtype=np.float32)
+NOISE_AXES = np.array(_core.SERVO_NOISE_AXES, dtype=np.float32)
 NOISE_MAX_M = 100.0
 OPTIONS = ("noise", "pose", "coast")
 COAST_MAX = 1000
