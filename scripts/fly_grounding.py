@@ -31,7 +31,7 @@ from tqdm import tqdm
 import uavtrack
 from uavtrack import PolicyBatch, PolicyInputs
 from uavtrack.benchmark.servo import ServoPolicy
-from uavtrack.model.grounding import ABSENT, GRID, box_cells, box_sizes
+from uavtrack.model.grounding import ABSENT, box_cells, box_sizes, neighbours
 from uavtrack.model.grounding_training import GroundingPolicy, frame_metrics
 
 
@@ -122,15 +122,7 @@ def main() -> None:
     m = frame_metrics(lab[keep], cls[keep], np.stack(truth)[keep], np.stack(est)[keep],
                       np.asarray(sizes)[keep])  # fmt: skip
     # Wrong spells: consecutive in-view steps whose top cell is not the target's or a neighbour.
-    bad = (
-        (lab >= 0)
-        & (lab < ABSENT)
-        & (
-            (cls == ABSENT)
-            | (np.abs(cls // GRID - lab // GRID) > 1)
-            | (np.abs(cls % GRID - lab % GRID) > 1)
-        )
-    )
+    bad = (lab >= 0) & (lab < ABSENT) & ~neighbours(cls, lab)
     spells, run = [], 0
     for x in bad:
         if x:
@@ -139,10 +131,9 @@ def main() -> None:
             spells.append(run)
             run = 0
     spells_a = np.asarray(spells or [0])
-    jumps = (cls[1:] >= 0) & (cls[:-1] >= 0) & (cls[1:] < ABSENT) & (cls[:-1] < ABSENT)
-    far = (np.abs(cls[1:] // GRID - cls[:-1] // GRID) > 1) | (
-        np.abs(cls[1:] % GRID - cls[:-1] % GRID) > 1
-    )
+    is_cell = (cls >= 0) & (cls < ABSENT)
+    jumps = is_cell[1:] & is_cell[:-1]  # consecutive steps that both name a cell
+    far = ~neighbours(cls[1:], cls[:-1])
     m["spells"] = {
         "count": len(spells),
         "mean_steps": float(spells_a.mean()),

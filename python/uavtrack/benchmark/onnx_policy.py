@@ -16,8 +16,7 @@ from ..errors import InvalidParameterError, PolicyContractError, PolicyLoadError
 from .contract import META_NAME, META_TOKENIZER, check_session, load_tokenizer
 from .policy import BUNDLED_POLICIES, PolicyBatch, PolicyInputs
 from .scoring import BUILTIN_POLICIES
-
-SERVO_NAMES = "servo[:noise=SIGMA|pose=MODEL]"
+from .servo import SERVO_USAGE
 
 # Execution providers per device name, best first; the CPU provider is always the fallback.
 DEVICES: dict[str, tuple[str, ...]] = {
@@ -73,7 +72,7 @@ class OnnxPolicy:
         if not p.is_file():
             raise PolicyLoadError(
                 f"policy {str(path)!r} is not a file; expected an .onnx model or one of "
-                f"{', '.join((*BUILTIN_POLICIES, SERVO_NAMES, *BUNDLED_POLICIES))}"
+                f"{', '.join((*BUILTIN_POLICIES, SERVO_USAGE, *BUNDLED_POLICIES))}"
             )
         options = ort.SessionOptions()
         options.log_severity_level = 4  # errors reach the caller as exceptions, not logs

@@ -210,7 +210,7 @@ def load_policy(
         InvalidParameterError: `policy` is neither a name, a path nor a :class:`Policy`.
     """
     from .onnx_policy import OnnxPolicy
-    from .servo import is_servo_name, load_servo
+    from .servo import SERVO_USAGE, is_servo_name, load_servo
 
     if isinstance(policy, str) and policy in BUILTIN_POLICIES:
         return BuiltinPolicy(policy)
@@ -227,8 +227,7 @@ def load_policy(
     why = f"it lacks {', '.join(missing)}" if missing else "its inputs is not a PolicyInputs"
     raise InvalidParameterError(
         f"invalid policy {type(candidate).__name__}: {why}; expected a built-in or bundled "
-        f"name ({', '.join((*BUILTIN_POLICIES, 'servo', *BUNDLED_POLICIES))}), an .onnx path, "
-        "or an "
-        "object with name, inputs (uavtrack.PolicyInputs) and run(batch) (the uavtrack.Policy "
-        "protocol)"
+        f"name ({', '.join((*BUILTIN_POLICIES, SERVO_USAGE, *BUNDLED_POLICIES))}), an .onnx "
+        "path, or an object with name, inputs (uavtrack.PolicyInputs) and run(batch) (the "
+        "uavtrack.Policy protocol)"
     )

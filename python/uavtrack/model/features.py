@@ -43,6 +43,39 @@ class _PerFrame(torch.nn.Module):
         return self.encoder.per_frame(frames)
 
 
+def frames_session(module: torch.nn.Module, outputs: list[str], threads: int | None = None) -> Any:
+    """`module` exported and opened in onnxruntime on the CPU.
+
+    `module` takes uint8 frames ``[T, 224, 224, 3]`` (the input ``frames``, T dynamic) and
+    gives `outputs`; the session runs `threads` intra-op threads (default: torch's count).
+    """
+    import onnxruntime as ort
+
+    from .export import export_graph
+
+    example = torch.zeros((2, 224, 224, 3), dtype=torch.uint8)
+    frames = torch.export.Dim("T", min=1, max=4096)
+    proto = export_graph(module, (example,), ["frames"], outputs, {"frames": {0: frames}})
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads or torch.get_num_threads()
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(
+        proto.SerializeToString(), options, providers=["CPUExecutionProvider"]
+    )
+
+
+def run_frames(session: Any, frames: np.ndarray, chunk: int) -> list[np.ndarray]:
+    """Every output of `session` on uint8 `frames`, `chunk` frames a call, as float16."""
+    parts = [
+        session.run(None, {"frames": np.ascontiguousarray(frames[i : i + chunk], np.uint8)})
+        for i in range(0, len(frames), chunk)
+    ]
+    if not parts:
+        return [np.zeros((0,), np.float16) for _ in session.get_outputs()]
+    n = len(parts[0])
+    return [np.concatenate([p[k].astype(np.float16) for p in parts]) for k in range(n)]
+
+
 class BackboneSession:
     """`encoder`'s frozen backbone, uint8 frames to features, as an onnxruntime session.
 
@@ -53,27 +86,12 @@ class BackboneSession:
     """
 
     def __init__(self, encoder: VisualEncoder, threads: int | None = None) -> None:
-        import onnxruntime as ort
-
-        from .export import export_graph
-
         module = _PerFrame(copy.deepcopy(encoder).cpu().eval())
-        example = torch.zeros((2, 224, 224, 3), dtype=torch.uint8)
-        frames = torch.export.Dim("T", min=1, max=4096)
-        proto = export_graph(module, (example,), ["frames"], ["features"], {"frames": {0: frames}})
-        graph = proto.SerializeToString()
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = threads or torch.get_num_threads()
-        options.inter_op_num_threads = 1
-        self.session = ort.InferenceSession(graph, options, providers=["CPUExecutionProvider"])
+        self.session = frames_session(module, ["features"], threads)
 
     def __call__(self, frames: np.ndarray) -> np.ndarray:
         """float16 ``[T, N, C]`` features of uint8 frames ``[T, 224, 224, 3]``, in chunks."""
-        out = []
-        for start in range(0, len(frames), CHUNK):
-            part = np.ascontiguousarray(frames[start : start + CHUNK], dtype=np.uint8)
-            out.append(self.session.run(None, {"frames": part})[0].astype(np.float16))
-        return np.concatenate(out) if out else np.zeros((0,), np.float16)
+        return run_frames(self.session, frames, CHUNK)[0]
 
 
 class CachedFeatures:

@@ -41,6 +41,19 @@ def box_cells(boxes: np.ndarray) -> np.ndarray:
     return np.where(seen, row * GRID + col, ABSENT).astype(np.int64)
 
 
+def neighbours(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether classes `a` and `b` are cells, the same or adjacent (8-neighbourhood)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return (
+        (a >= 0)
+        & (a < ABSENT)
+        & (b >= 0)
+        & (b < ABSENT)
+        & (np.abs(a // GRID - b // GRID) <= 1)
+        & (np.abs(a % GRID - b % GRID) <= 1)
+    )
+
+
 def box_sizes(boxes: np.ndarray) -> np.ndarray:
     """The larger side of each box in pixels (0 for a target not in view)."""
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)

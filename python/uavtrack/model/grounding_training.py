@@ -21,7 +21,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from ..benchmark.protocol import ACTION_DIM, CHUNK_LEN
 from ..data import open_dataset
+from .features import frames_session, run_frames
 from .grounding import (
     ABSENT,
     COARSE_CHANNELS,
@@ -33,6 +35,7 @@ from .grounding import (
     box_sizes,
     estimate,
     grounding_loss,
+    neighbours,
 )
 from .text import build_text_encoder, tokenizer_json
 
@@ -67,6 +70,7 @@ class Instructions:
         self.table = build_text_encoder("static", MAX_TOKENS, pretrained=True).eval()
         self.index: dict[str, int] = {}
         self._ids: list[list[int]] = []
+        self._tensors: tuple[torch.Tensor, torch.Tensor] | None = None
 
     def ids(self, texts: Sequence[str]) -> np.ndarray:
         """The row of each text in :meth:`tensors` (new texts are added)."""
@@ -75,49 +79,40 @@ class Instructions:
             if t not in self.index:
                 self.index[t] = len(self._ids)
                 self._ids.append(self.tokenizer.encode(t).ids)
+                self._tensors = None
             out.append(self.index[t])
         return np.asarray(out, dtype=np.int64)
 
     @torch.no_grad()
     def tensors(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Token vectors ``[I, L, 384]`` and masks ``[I, L]`` of the texts seen so far."""
-        n = max(len(i) for i in self._ids)
-        ids = torch.zeros(len(self._ids), n, dtype=torch.int64)
-        mask = torch.zeros_like(ids)
-        for k, row in enumerate(self._ids):
-            ids[k, : len(row)] = torch.tensor(row)
-            mask[k, : len(row)] = 1
-        return self.table(ids, mask), mask
+        if self._tensors is None:  # computed again only when a new text came
+            n = max(len(i) for i in self._ids)
+            ids = torch.zeros(len(self._ids), n, dtype=torch.int64)
+            mask = torch.zeros_like(ids)
+            for k, row in enumerate(self._ids):
+                ids[k, : len(row)] = torch.tensor(row)
+                mask[k, : len(row)] = 1
+            self._tensors = (self.table(ids, mask), mask)
+        return self._tensors
+
+    def of(self, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """The head's instruction inputs for `rows` (of :meth:`ids`): vectors and masks."""
+        tokens, mask = self.tensors()
+        t = torch.from_numpy(rows)
+        return tokens[t], mask[t]
 
 
 class FeatureSession:
     """The frozen backbone in onnxruntime: uint8 frames to the coarse and fine maps (float16)."""
 
     def __init__(self, threads: int | None = None) -> None:
-        import onnxruntime as ort
-
-        from .export import export_graph
-
-        example = torch.zeros((2, 224, 224, 3), dtype=torch.uint8)
-        frames = torch.export.Dim("T", min=1, max=4096)
-        proto = export_graph(
-            GroundingBackbone(), (example,), ["frames"], ["coarse", "fine"], {"frames": {0: frames}}
-        )
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = threads or torch.get_num_threads()
-        self.session = ort.InferenceSession(
-            proto.SerializeToString(), options, providers=["CPUExecutionProvider"]
-        )
+        self.session = frames_session(GroundingBackbone(), ["coarse", "fine"], threads)
 
     def __call__(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``[T, 112, 14, 14]`` and ``[T, 40, 28, 28]`` float16 features of ``[T, 224, 224, 3]``."""
-        coarse, fine = [], []
-        for start in range(0, len(frames), FEATURE_BATCH):
-            part = np.ascontiguousarray(frames[start : start + FEATURE_BATCH], dtype=np.uint8)
-            c, f = self.session.run(None, {"frames": part})
-            coarse.append(c.astype(np.float16))
-            fine.append(f.astype(np.float16))
-        return np.concatenate(coarse), np.concatenate(fine)
+        coarse, fine = run_frames(self.session, frames, FEATURE_BATCH)
+        return coarse, fine
 
 
 class GroundingRows:
@@ -239,7 +234,6 @@ def train_head(
     out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     head = DenseGroundingHead(cfg.width)
-    tokens, mask = instructions.tensors()
     d = _concat(data)
     n = len(d["labels"])
     steps_per_epoch = n // cfg.batch
@@ -270,12 +264,10 @@ def train_head(
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}", disable=not progress)
         for s in bar:
             i = np.sort(order[s * cfg.batch : (s + 1) * cfg.batch])
-            t = torch.from_numpy(d["text_ids"][i])
             scores, poses = head(
                 torch.from_numpy(d["coarse"][i]),
                 torch.from_numpy(d["fine"][i]),
-                tokens[t],
-                mask[t],
+                *instructions.of(d["text_ids"][i]),
             )
             loss = grounding_loss(
                 scores,
@@ -303,15 +295,12 @@ def predict(
     head: DenseGroundingHead, instructions: Instructions, rows: GroundingRows, batch: int = 256
 ) -> tuple[np.ndarray, np.ndarray]:
     """The head's class ``[N]`` and pose estimate ``[N, 4]`` (NaN where "not in view")."""
-    tokens, mask = instructions.tensors()
     classes, poses = [], []
     for lo in range(0, len(rows), batch):
-        t = torch.from_numpy(rows.text_ids[lo : lo + batch])
         scores, per_cell = head(
             torch.from_numpy(rows.coarse[lo : lo + batch]),
             torch.from_numpy(rows.fine[lo : lo + batch]),
-            tokens[t],
-            mask[t],
+            *instructions.of(rows.text_ids[lo : lo + batch]),
         )
         cls, pose = estimate(scores, per_cell)
         classes.append(cls.numpy())
@@ -349,13 +338,10 @@ def frame_metrics(
     frame called "not in view". `mean_pose` gives the mean predictor's median error beside.
     """
     seen = labels < ABSENT
-    near = (
-        (classes < ABSENT)
-        & (np.abs(classes // GRID - labels // GRID) <= 1)
-        & (np.abs(classes % GRID - labels % GRID) <= 1)
-    )
+    near = neighbours(classes, labels)
     err = np.hypot(*(estimates[:, :2] - truth[:, :2]).T)
-    err = np.where(np.isnan(err), np.inf, err)
+    # A frame called "not in view" (no estimate) counts as an error of ERROR_CAP_M.
+    err = np.minimum(np.where(np.isnan(err), ERROR_CAP_M, err), ERROR_CAP_M)
     rng = np.hypot(truth[:, 0], truth[:, 1])
 
     def part(k: np.ndarray) -> dict[str, Any]:
@@ -370,9 +356,8 @@ def frame_metrics(
             "top": float((classes[k] == labels[k]).mean()),
             "near": float(near[k].mean()),
             "absent": float((classes[k] == ABSENT).mean()),
-            "pose_err_median_m": float(np.median(np.minimum(e, ERROR_CAP_M))),
-            # A frame called "not in view" counts as an error of ERROR_CAP_M.
-            "pose_err_p90_m": float(np.percentile(np.minimum(e, ERROR_CAP_M), 90)),
+            "pose_err_median_m": float(np.median(e)),
+            "pose_err_p90_m": float(np.percentile(e, 90)),
             # Negative: the head puts the target nearer than it is.
             "forward_bias_median_m": float(np.median(ahead)) if ahead.size else None,
         }
@@ -424,12 +409,10 @@ class GroundingPolicy:
         """Zeros ``[B, 25, 4]`` and the pose estimates ``[B, 4]`` of the current frames."""
         coarse, fine = self.session(batch.images[:, -1])
         rows = self.instructions.ids(list(batch.instructions))
-        tokens, mask = self.instructions.tensors()
-        t = torch.from_numpy(rows)
         scores, poses = self.head(
-            torch.from_numpy(coarse), torch.from_numpy(fine), tokens[t], mask[t]
+            torch.from_numpy(coarse), torch.from_numpy(fine), *self.instructions.of(rows)
         )
         _, pose = estimate(scores, poses)
         self.last_scores, self.last_pose = scores.numpy(), pose.numpy()
         self.last_features = (coarse, fine)
-        return np.zeros((len(rows), 25, 4), np.float32), self.last_pose
+        return np.zeros((len(rows), CHUNK_LEN, ACTION_DIM), np.float32), self.last_pose
