@@ -220,7 +220,10 @@ def test_cli_exit_codes_on_ray(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 1
     local_err = capsys.readouterr().err
     assert "raised in session.run" in ray_err
-    assert ray_err.splitlines()[0] == local_err.splitlines()[0]
+    # Ray's own processes log to the same stderr (a gcs_server line can come first while the
+    # cluster shuts down); the CLI's error line must be the local run's, word for word.
+    ours = [line for line in ray_err.splitlines() if line.startswith("uavtrack: ")]
+    assert ours and ours[0] == local_err.splitlines()[0]
     assert "finished episodes are kept" in ray_err
     # Bad input is still exit 2, before anything runs: videos are local only.
     assert cli.main(["evaluate", "expert", "--quick", "--videos", "1", "--ray"]) == 2
