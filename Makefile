@@ -5,7 +5,7 @@ PYTHON ?= python3
 # '.[train]'); without it, mypy checks the rest of the package (the config module included).
 MYPY_EXCLUDE := $(shell $(PYTHON) -c "import torch" 2>/dev/null || echo "--exclude 'python/uavtrack/model/(?!configuration|__init__)[a-z_]+[.]py$$'")
 
-.PHONY: help install test test-fast test-rust test-python bench lint fmt run servo-curve grounding clean \
+.PHONY: help install test test-fast test-rust test-python bench lint fmt run servo-curve grounding tracking clean \
 	verify-lerobot \
 	reference-model reference-eval ablations ablation-eval
 
@@ -106,6 +106,25 @@ grounding: ## needs [train]: the grounding head's data, training, two on-line ro
 	$(PYTHON) scripts/fly_grounding.py runs/grounding-v4 --seed 1000 --no-progress
 	$(PYTHON) scripts/fly_grounding.py runs/grounding-v4 --suite unseen --seed 1000 --no-progress
 	for s in seen unseen; do $(PYTHON) scripts/evaluate_grounding.py runs/grounding-v4 --suite $$s --no-progress || exit $$?; done
+
+# The tracking model (docs/TRACKING.md), after `make grounding`: the action expert trained on
+# the chosen head's outputs over the grounding collections (v1), then on-line rounds flown by
+# the model itself (seeds 3000, 3001; 30% of the steps by the expert) and labelled by the
+# expert's plan (v2, v3), each measured on the validation episodes of the seen towns (seed
+# 1000). Every step resumes.
+TRACK := $(PYTHON) scripts/tracking.py --head runs/grounding-v4 --train $(GROUND_TRAIN)
+TRACK_VAL := uavtrack evaluate --seed 1000 --episodes-per-cell 8 --batch 8 --out runs/val --resume --no-progress
+
+tracking: ## needs [train] and `make grounding`: the tracking model, two on-line rounds, validation (docs/TRACKING.md, ~1 h)
+	$(TRACK) --out runs/tracking-v1 --epochs 10
+	$(TRACK_VAL) runs/tracking-v1/model.onnx --run tracking-v1-seen
+	test -f runs/tracking-v1/round-3000.npz || $(PYTHON) scripts/fly_tracking.py runs/tracking-v1 --seed 3000 --steps 2500 --beta 0.3
+	$(TRACK) --rounds runs/tracking-v1/round-3000.npz --init runs/tracking-v1 --epochs 4 --out runs/tracking-v2
+	$(TRACK_VAL) runs/tracking-v2/model.onnx --run tracking-v2-seen
+	test -f runs/tracking-v2/round-3001.npz || $(PYTHON) scripts/fly_tracking.py runs/tracking-v2 --seed 3001 --steps 2500 --beta 0.3
+	$(TRACK) --rounds runs/tracking-v1/round-3000.npz,runs/tracking-v2/round-3001.npz --init runs/tracking-v2 \
+	  --epochs 4 --out runs/tracking-v3
+	$(TRACK_VAL) runs/tracking-v3/model.onnx --run tracking-v3-seen
 
 # The paper's ablations (docs/ABLATIONS.md): each variant with the reference recipe on the
 # procedural towns (configs/vla-procedural.toml), 2-4 h each, evaluated there beside that model.

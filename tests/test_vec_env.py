@@ -264,3 +264,23 @@ def test_make_and_make_vec():
         # The vector entry point is the default vectorization of the id.
         assert isinstance(gym.make_vec(uavtrack.ENV_ID, num_envs=2, images=False), uavtrack.VecEnv)
     assert list(gym.registry).count(uavtrack.ENV_ID) == 1
+
+
+def test_the_expert_plan_is_its_continuous_chunk_and_leaves_the_flight_alone():
+    # Twin worlds fly the same quantised chunks; one also asks for the plan each step. The
+    # plan differs from the quantised chunk, but by less than a quantum at the last tick, and
+    # asking for it leaves the flight as it is.
+    specs = [uavtrack.sample_spec("Town02", s, "vehicle", "close") for s in range(2)]
+    a = uavtrack.VecEnv(specs, images=False)
+    b = uavtrack.VecEnv(specs, images=False)
+    a.reset()
+    b.reset()
+    for _ in range(10):
+        chunk = a.expert_actions()
+        plan = b.expert_actions(plan=True)
+        assert plan.shape == chunk.shape == (2, 25, 4) and np.isfinite(plan).all()
+        assert not np.array_equal(plan, chunk)
+        assert np.abs(plan[:, -1, :2] - chunk[:, -1, :2]).max() < 1.35
+        oa, *_ = a.step(chunk)
+        ob, *_ = b.step(chunk)
+        np.testing.assert_array_equal(oa["state"], ob["state"])

@@ -135,7 +135,7 @@ class VecWorld:
         ``pixel_visible_fraction`` float32 [N] (NaN without images), and object arrays of str
         for ``termination`` and of str or None for ``collision``.
         """
-    def expert_actions(self, mode: str = "expert") -> _F32: ...
+    def expert_actions(self, mode: str = "expert", plan: bool = False) -> _F32: ...
     def reset(self, index: int, spec_json: str) -> dict[str, Any]:
         """Starts a new episode in world `index`; its first output as a batch of one."""
     def observation(self) -> dict[str, Any]:

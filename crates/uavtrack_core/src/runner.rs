@@ -169,4 +169,16 @@ impl VecWorld {
                 .collect()
         })
     }
+
+    /// The expert's continuous plans for all worlds (the collections' `action.plan`: the
+    /// label of a state that another policy flew to).
+    pub fn expert_plans(&mut self, mode: ExpertMode) -> Vec<Chunk> {
+        let worlds = &mut self.worlds;
+        self.pool.install(|| {
+            worlds
+                .par_iter_mut()
+                .map(|w| w.expert_chunk_and_plan(mode).1)
+                .collect()
+        })
+    }
 }

@@ -54,16 +54,24 @@ impl PyVecWorld {
         steps_to_dict(py, &outs)
     }
 
-    /// The expert's chunks for all worlds, float32 [N, 25, 4].
-    #[pyo3(signature = (mode = "expert"))]
+    /// The expert's chunks for all worlds, float32 [N, 25, 4]; with `plan`, its continuous
+    /// plans (the collections' `action.plan`).
+    #[pyo3(signature = (mode = "expert", plan = false))]
     fn expert_actions<'py>(
         &mut self,
         py: Python<'py>,
         mode: &str,
+        plan: bool,
     ) -> PyResult<Bound<'py, PyArray3<f32>>> {
         let mode = parse_mode(py, mode)?;
         let inner = &mut self.inner;
-        let chunks = enter_core(py, || Ok(inner.expert_chunks(mode)))?;
+        let chunks = enter_core(py, || {
+            Ok(if plan {
+                inner.expert_plans(mode)
+            } else {
+                inner.expert_chunks(mode)
+            })
+        })?;
         let n = chunks.len();
         let flat: Vec<f32> = chunks.iter().flatten().flatten().copied().collect();
         PyArray1::from_vec(py, flat).reshape([n, CHUNK_LEN, 4])

@@ -441,9 +441,13 @@ class VecEnv(gym.vector.VectorEnv):
         """The latest step outputs of all worlds, stacked (the keys of ``infos``, no masks)."""
         return self.world.observation()
 
-    def expert_actions(self, mode: str = "expert") -> np.ndarray:
-        """The expert's chunks for all worlds, ``(N, 25, 4)``."""
-        return self.world.expert_actions(mode)
+    def expert_actions(self, mode: str = "expert", plan: bool = False) -> np.ndarray:
+        """The expert's chunks for all worlds, ``(N, 25, 4)``.
+
+        With `plan`, its continuous plans instead (what the collections store as
+        ``action.plan`` and the models learn from), the label of an on-line round.
+        """
+        return self.world.expert_actions(mode, plan)
 
     def reset_at(self, index: int, spec: Spec | str) -> dict[str, Any]:
         """Starts episode `spec` in world `index` now; returns its first output (a batch of 1).

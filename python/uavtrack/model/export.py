@@ -102,17 +102,25 @@ class ParityResult:
 
 
 def parity(
-    model: UavTrackVLA, path: str | Path, tolerance: float, batch: int = 2, tokens: int = 13
+    model: nn.Module, path: str | Path, tolerance: float, batch: int = 2, tokens: int = 13
 ) -> ParityResult:
-    """The largest differences between torch and onnxruntime on fixed inputs and noise."""
+    """The largest differences between torch and onnxruntime on fixed inputs and noise.
+
+    `model` is a :class:`UavTrackVLA` or any module with the contract's inputs and outputs
+    (the tracking model); NaN where both give NaN counts as no difference.
+    """
     import onnxruntime as ort
 
     inputs = example_inputs(batch, tokens, seed=1)
+    module = ContractModule(model) if isinstance(model, UavTrackVLA) else model
     with torch.no_grad():
-        want = ContractModule(model).eval()(*inputs)
+        want = module.eval()(*inputs)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     got = session.run(None, {n: x.numpy() for n, x in zip(INPUT_NAMES, inputs, strict=True)})
-    diffs = [float(np.abs(g - w.numpy()).max()) for g, w in zip(got, want, strict=True)]
+    diffs = []
+    for g, w in zip(got, want, strict=True):
+        both_nan = np.isnan(g) & np.isnan(w.numpy())
+        diffs.append(float(np.where(both_nan, 0.0, np.abs(g - w.numpy())).max()))
     return ParityResult(diffs[0], diffs[1] if len(diffs) > 1 else None, tolerance)
 
 
@@ -177,13 +185,53 @@ def export_model(
     Returns:
         The parity result (None without the check).
     """
+    model = model.eval()
+    outputs = ["actions"] + (["target_pose"] if model.head is not None else [])
+    extra = {META_CONFIG: json.dumps(config.to_dict()), META_DATASET: json.dumps(dataset or {})}
+    return write_contract(
+        ContractModule(model).eval(),
+        out,
+        outputs,
+        config.name,
+        config.model.max_tokens,
+        extra,
+        opset=config.export.opset,
+        tolerance=config.export.tolerance if check else None,
+    )
+
+
+def write_contract(
+    module: nn.Module,
+    out: str | Path,
+    outputs: list[str],
+    name: str,
+    max_tokens: int,
+    metadata: dict[str, str],
+    opset: int | None = None,
+    tolerance: float | None = 1e-3,
+) -> ParityResult | None:
+    """Writes a module with the contract-v1 inputs as one ONNX file, checked for parity.
+
+    Args:
+        module: Takes ``images, state, instruction_ids, instruction_mask, noise``; gives
+            `outputs` (``actions`` and optionally ``target_pose``).
+        out: The ``.onnx`` file to write.
+        outputs: The output names.
+        name: ``uavtrack.name``.
+        max_tokens: The tokenizer's truncation (stored as ``uavtrack.tokenizer``).
+        metadata: More metadata entries.
+        opset: The ONNX opset (None: the exporter's).
+        tolerance: :func:`parity`'s tolerance (None: no check).
+
+    Raises:
+        ParityError: onnxruntime departs from torch by more than `tolerance`.
+    """
     import onnx
 
-    model = model.eval()
     target = Path(out)
     target.parent.mkdir(parents=True, exist_ok=True)
     batch = torch.export.Dim("B", min=1, max=4096)
-    length = torch.export.Dim("L", min=1, max=config.model.max_tokens)
+    length = torch.export.Dim("L", min=1, max=max_tokens)
     dynamic = {
         "images": {0: batch},
         "state": {0: batch},
@@ -191,26 +239,17 @@ def export_model(
         "instruction_mask": {0: batch, 1: length},
         "noise": {0: batch},
     }
-    outputs = ["actions"] + (["target_pose"] if model.head is not None else [])
-    proto = export_graph(
-        ContractModule(model).eval(),
-        example_inputs(2, 13),
-        list(INPUT_NAMES),
-        outputs,
-        dynamic,
-        config.export.opset,
-    )
-    extra = {META_CONFIG: json.dumps(config.to_dict()), META_DATASET: json.dumps(dataset or {})}
-    for key, value in extra.items():
+    proto = export_graph(module, example_inputs(2, 13), list(INPUT_NAMES), outputs, dynamic, opset)
+    for key, value in metadata.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = key, value
     with tempfile.TemporaryDirectory() as tmp:
         raw = Path(tmp) / "raw.onnx"
         onnx.save(proto, str(raw))
-        add_metadata(raw, tokenizer_json(config.model.max_tokens), config.name, out=target)
-    if not check:
+        add_metadata(raw, tokenizer_json(max_tokens), name, out=target)
+    if tolerance is None:
         return None
-    result = parity(model, target, config.export.tolerance)
+    result = parity(module, target, tolerance)
     if not result.ok:
         raise ParityError(f"{target}: {result.text()}; the export departs from the model")
     _set_meta(target, META_PARITY, result.text())

@@ -139,6 +139,16 @@ class DenseGroundingHead(nn.Module):
             tokens: The instruction's token vectors ``[B, L, 384]``.
             mask: Their mask ``[B, L]`` (1 = a token).
         """
+        scores, poses, _ = self.maps(coarse, fine, tokens, mask)
+        return scores, poses
+
+    def maps(
+        self, coarse: Tensor, fine: Tensor, tokens: Tensor, mask: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """As :meth:`forward`, with the head's last feature map ``[B, width, 14, 14]`` too.
+
+        The map is conditioned on the instruction: the tracking model's action expert reads it.
+        """
         b = coarse.shape[0]
         x = torch.cat(
             [
@@ -154,7 +164,7 @@ class DenseGroundingHead(nn.Module):
         x = F.relu(self.conv2(x)) + x
         pooled = torch.cat([x.mean((2, 3)), x.amax((2, 3))], dim=1)
         scores = torch.cat([self.logit(x).flatten(1), self.absent(pooled)], dim=1)
-        return scores, self.pose(x).flatten(2)
+        return scores, self.pose(x).flatten(2), x
 
 
 def estimate(scores: Tensor, poses: Tensor) -> tuple[Tensor, Tensor]:

@@ -106,8 +106,11 @@ class Instructions:
 class FeatureSession:
     """The frozen backbone in onnxruntime: uint8 frames to the coarse and fine maps (float16)."""
 
-    def __init__(self, threads: int | None = None) -> None:
-        self.session = frames_session(GroundingBackbone(), ["coarse", "fine"], threads)
+    def __init__(
+        self, threads: int | None = None, backbone: GroundingBackbone | None = None
+    ) -> None:
+        module = backbone if backbone is not None else GroundingBackbone()
+        self.session = frames_session(module, ["coarse", "fine"], threads)
 
     def __call__(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``[T, 112, 14, 14]`` and ``[T, 40, 28, 28]`` float16 features of ``[T, 224, 224, 3]``."""

@@ -194,6 +194,24 @@ class ActionExpert(nn.Module):
         return self.out(self.norm(h))
 
 
+def euler_sample(
+    expert: ActionExpert,
+    hidden: Tensor,
+    bias: Tensor,
+    noise: Tensor,
+    pose: Tensor | None,
+    steps: int,
+) -> Tensor:
+    """Normalised actions: `steps` Euler steps of `expert`'s velocity from t = 1 to t = 0."""
+    kv = expert.prepare(hidden)
+    dt = -1.0 / steps
+    x = noise
+    for k in range(steps):
+        t = torch.full((noise.shape[0],), 1.0 + k * dt, device=noise.device)
+        x = x + dt * expert(x, t, kv, bias, pose)
+    return x
+
+
 def sample_time(batch: int, generator: torch.Generator | None = None) -> Tensor:
     """Flow times ``t ~ Beta(1.5, 1)`` scaled into (0.001, 1) (openpi), ``[batch]``.
 
@@ -289,14 +307,7 @@ class UavTrackVLA(nn.Module):
         """
         if pose is None and self.cfg.pose_to_expert:
             pose = self.expert_pose(self.estimate_pose(hidden, bias))
-        kv = self.expert.prepare(hidden)
-        steps = self.cfg.euler_steps
-        dt = -1.0 / steps
-        x = noise
-        for k in range(steps):
-            t = torch.full((noise.shape[0],), 1.0 + k * dt, device=noise.device)
-            x = x + dt * self.expert(x, t, kv, bias, pose)
-        return x
+        return euler_sample(self.expert, hidden, bias, noise, pose, self.cfg.euler_steps)
 
     def forward(
         self, images: Tensor, state: Tensor, ids: Tensor, mask: Tensor, noise: Tensor

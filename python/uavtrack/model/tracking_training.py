@@ -1,0 +1,326 @@
+"""Training the tracking model's expert on the frozen head's outputs (``scripts/tracking.py``).
+
+The backbone and the grounding head are frozen, so what the expert reads of a frame (the
+context map, the head's estimate and its confidence, the instruction's pooled vector) is
+computed once per row from the cached grounding features (:class:`TrackingRows`); the
+expert and the fusion then train on those in seeded epochs, a checkpoint after each, and a
+killed run resumes at its last epoch to the same weights. The label is the expert's plan.
+Rounds flown by the model itself (``scripts/fly_tracking.py --record``) hold the same arrays.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from ..data import open_dataset
+from .grounding import ABSENT
+from .grounding_training import FeatureSession, GroundingRows, Instructions
+from .modeling import euler_sample, flow_pair, sample_time
+from .normalization import compute_stats
+from .text import tokenizer_json
+from .tracking import TEXT_TOKENS, TrackingConfig, TrackingVLA
+
+ARRAYS = ("context", "pose", "confidence", "instruction", "labels", "truth", "state", "plan")
+
+
+@dataclass(frozen=True)
+class TrackingTrainConfig:
+    """A tracking run: the head it reads, its data and schedule, and the architecture."""
+
+    head: str
+    train: tuple[str, ...]
+    rounds: tuple[str, ...] = ()
+    init: str = ""  # a tracking run to start from (its weights and statistics): a DAgger round
+    model: TrackingConfig = field(default_factory=TrackingConfig)
+    epochs: int = 10
+    batch: int = 64
+    lr: float = 1e-3
+    seed: int = 0
+
+
+def load_head(model: TrackingVLA, head_run: str | Path) -> None:
+    """Loads a grounding run's head (``latest.pt`` of ``scripts/grounding.py``) into `model`."""
+    p = Path(head_run)
+    ck = torch.load(p / "latest.pt" if p.is_dir() else p, weights_only=False)
+    if int(ck["config"]["width"]) != model.cfg.head_width:
+        raise ValueError(
+            f"{head_run}: a head of width {ck['config']['width']}; the model's is "
+            f"{model.cfg.head_width}"
+        )
+    model.head.load_state_dict(ck["head"])
+
+
+@torch.no_grad()
+def head_outputs(
+    model: TrackingVLA,
+    coarse: np.ndarray,
+    fine: np.ndarray,
+    tokens: torch.Tensor,
+    mask: torch.Tensor,
+) -> dict[str, np.ndarray]:
+    """What the expert reads of frames whose backbone maps are `coarse` and `fine`."""
+    scores, poses, head_map = model.head.maps(
+        torch.from_numpy(np.asarray(coarse)), torch.from_numpy(np.asarray(fine)), tokens, mask
+    )
+    from .grounding import estimate
+
+    _, pose = estimate(scores, poses)
+    c = torch.from_numpy(np.asarray(coarse)).to(head_map.dtype)
+    context = F.avg_pool2d(torch.cat([head_map, c], dim=1), 2)
+    return {
+        "context": context.numpy().astype(np.float16),
+        "pose": pose.numpy(),
+        "confidence": torch.softmax(scores, dim=1).amax(dim=1).numpy(),
+        "instruction": model.head.text(tokens, mask).numpy(),
+    }
+
+
+def tracking_rows(
+    model: TrackingVLA,
+    rows: GroundingRows,
+    instructions: Instructions,
+    batch: int = 256,
+    progress: bool = True,
+) -> dict[str, np.ndarray]:
+    """The arrays of :data:`ARRAYS` for a collection's grounding rows."""
+    cols = open_dataset(rows.path).columns
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ARRAYS[:4]}
+    bar = tqdm(range(0, len(rows), batch), desc=f"head {rows.path.name}", disable=not progress)
+    for lo in bar:
+        hi = lo + batch
+        tokens, mask = instructions.of(rows.text_ids[lo:hi])
+        out = head_outputs(model, rows.coarse[lo:hi], rows.fine[lo:hi], tokens, mask)
+        for k, v in out.items():
+            parts[k].append(v)
+    d = {k: np.concatenate(v) for k, v in parts.items()}
+    d["labels"], d["truth"] = rows.labels, rows.poses
+    d["state"] = cols["state"][rows.rows].astype(np.float32)
+    d["plan"] = cols["plan"][rows.rows].astype(np.float32)
+    return d
+
+
+def load_round(path: str | Path) -> dict[str, np.ndarray]:
+    """A round recorded along the model's own flights (the arrays of :data:`ARRAYS`)."""
+    with np.load(path) as z:
+        missing = [k for k in ARRAYS if k not in z]
+        if missing:
+            raise ValueError(f"{path} is not a tracking round: it lacks {missing}")
+        return {k: z[k] for k in ARRAYS}
+
+
+def concat(parts: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The parts' arrays end to end."""
+    return {k: np.concatenate([p[k] for p in parts]) for k in ARRAYS}
+
+
+def flight_estimate(
+    model: TrackingVLA, d: dict[str, torch.Tensor], g: torch.Generator
+) -> torch.Tensor:
+    """The pose each sample is trained to fly on: the head's, or the truth with noise, or none.
+
+    A `truth_share` of the in-view samples take the true P_t with horizontal and vertical
+    noise of a sigma drawn in [0, pose_noise_m]; an `absent_share` of all samples are told
+    "not in view" (NaN), so that the expert has seen both what the head gets wrong and what
+    it misses.
+    """
+    cfg = model.cfg
+    b = d["pose"].shape[0]
+    in_view = d["labels"] < ABSENT
+    use_truth = in_view & (torch.rand(b, generator=g) < cfg.truth_share)
+    sigma = torch.rand(b, 1, generator=g) * cfg.pose_noise_m
+    noise = torch.randn(b, 4, generator=g) * sigma
+    noise[:, 3] = 0.0  # the yaw of a box's centre is not what is uncertain
+    pose = torch.where(use_truth[:, None], d["truth"] + noise, d["pose"])
+    absent = torch.rand(b, generator=g) < cfg.absent_share
+    return torch.where(absent[:, None], torch.full_like(pose, float("nan")), pose)
+
+
+def flow_loss(model: TrackingVLA, d: dict[str, torch.Tensor], g: torch.Generator) -> torch.Tensor:
+    """The flow-matching MSE of the expert's plan, on augmented estimates and dropped S_t."""
+    b = d["plan"].shape[0]
+    pose = flight_estimate(model, d, g)
+    vector, norm = model.estimate_vector(pose, d["confidence"])
+    drop = torch.rand(b, generator=g) < model.cfg.state_dropout
+    hidden, bias = model.encode(d["context"], vector, d["state"], d["instruction"], drop)
+    target = model.normalizer.normalize("actions", d["plan"])
+    noise = torch.randn(target.shape, generator=g)
+    t = sample_time(b, g)
+    x_t, u = flow_pair(target, noise, t)
+    return F.mse_loss(model.expert(x_t, t, model.expert.prepare(hidden), bias, norm), u)
+
+
+def config_dict(cfg: TrackingTrainConfig) -> dict[str, Any]:
+    """`cfg` as JSON reads it back (tuples as lists)."""
+    return json.loads(json.dumps(asdict(cfg)))
+
+
+def train_tracking(
+    cfg: TrackingTrainConfig,
+    out: str | Path,
+    data: dict[str, np.ndarray],
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> TrackingVLA:
+    """Trains the expert and fusion on `data`, resuming ``out/latest.pt``; returns the model.
+
+    Args:
+        cfg: The run (a resumed run must have the same).
+        out: The run folder: ``latest.pt`` after every epoch, ``train.log``, ``config.json``.
+        data: The arrays of :data:`ARRAYS` (:func:`tracking_rows`, :func:`load_round`).
+        progress: Show a progress bar per epoch.
+        stop_after: Stop after this many epochs of this call (a run cut short, resumable).
+
+    Raises:
+        ValueError: ``out`` holds a run of another configuration.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    model = TrackingVLA(cfg.model)
+    if cfg.init:
+        start_from, _ = load_tracking(cfg.init)
+        model.load_state_dict(start_from.state_dict())
+    else:
+        load_head(model, cfg.head)
+        in_view = data["labels"] < ABSENT
+        stats = {"state": data["state"], "actions": data["plan"]}
+        model.normalizer.set_stats(compute_stats(stats | {"target_pose": data["truth"][in_view]}))
+    trainable = [p for p in model.parameters() if p.requires_grad]
+    n = len(data["labels"])
+    steps_per_epoch = n // cfg.batch
+    opt = torch.optim.AdamW(trainable, lr=cfg.lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch
+    )
+    start = 0
+    latest = out / "latest.pt"
+    if latest.is_file():
+        ck = torch.load(latest, weights_only=False)
+        if ck["config"] != config_dict(cfg):
+            raise ValueError(
+                f"{out} holds a tracking run of another configuration ({ck['config']}); "
+                "use another folder or the same configuration"
+            )
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        sched.load_state_dict(ck["sched"])
+        start = int(ck["epoch"])
+    (out / "config.json").write_text(json.dumps(config_dict(cfg), indent=1) + "\n")
+    log = (out / "train.log").open("a")
+    last = cfg.epochs if stop_after is None else min(cfg.epochs, start + stop_after)
+    for epoch in range(start, last):
+        model.train()
+        order = np.random.default_rng([cfg.seed, epoch]).permutation(n)
+        g = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
+        t0, total = time.time(), 0.0
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}", disable=not progress)
+        for s in bar:
+            i = np.sort(order[s * cfg.batch : (s + 1) * cfg.batch])
+            d = {k: torch.from_numpy(np.asarray(data[k][i])) for k in ARRAYS}
+            d["context"] = d["context"].to(torch.float32)
+            loss = flow_loss(model, d, g)
+            opt.zero_grad()
+            loss.backward()  # type: ignore[no-untyped-call]
+            opt.step()
+            sched.step()
+            total += float(loss.detach())
+            bar.set_postfix(loss=f"{total / (s + 1):.4f}")
+        line = f"epoch {epoch + 1} flow {total / steps_per_epoch:.4f} {time.time() - t0:.0f}s"
+        print(line, file=log, flush=True)
+        state = {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict()}
+        torch.save(state | {"epoch": epoch + 1, "config": config_dict(cfg)}, latest)
+    return model.eval()
+
+
+def load_tracking(path: str | Path) -> tuple[TrackingVLA, dict[str, Any]]:
+    """The model of a tracking run folder (or its ``latest.pt``) and the run's config."""
+    p = Path(path)
+    ck = torch.load(p / "latest.pt" if p.is_dir() else p, weights_only=False)
+    model = TrackingVLA(TrackingConfig(**ck["config"]["model"]), pretrained=False)
+    model.load_state_dict(ck["model"])
+    return model.eval(), ck["config"] | {"epoch": ck["epoch"]}
+
+
+class TrackingRunner:
+    """The model flown from Python: the backbone in onnxruntime, the rest in torch.
+
+    Gives the actions and what the model read of each frame (the arrays of a round), so that
+    a flight can be recorded; the export computes the same function in one graph.
+    """
+
+    def __init__(self, model: TrackingVLA) -> None:
+        from tokenizers import Tokenizer
+
+        self.model = model.eval()
+        self.session = FeatureSession(backbone=model.backbone)
+        self.tokenizer = Tokenizer.from_str(tokenizer_json(TEXT_TOKENS))
+
+    def tokens(self, texts: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The model's token vectors ``[B, L, 384]`` of `texts` and their mask."""
+        rows = [self.tokenizer.encode(t).ids for t in texts]
+        ids = torch.zeros(len(rows), max(map(len, rows)), dtype=torch.int64)
+        mask = torch.zeros_like(ids)
+        for k, r in enumerate(rows):
+            ids[k, : len(r)] = torch.tensor(r)
+            mask[k, : len(r)] = 1
+        return self.model.text(ids, mask), mask
+
+    @torch.inference_mode()
+    def __call__(
+        self,
+        frames: np.ndarray,
+        state: np.ndarray,
+        texts: Sequence[str],
+        noise: np.ndarray,
+        pose: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Actions ``[B, 25, 4]`` for the current frames, and the head's outputs on them.
+
+        `pose` replaces the head's estimate (the true P_t: the action expert's ceiling).
+        """
+        m = self.model
+        coarse, fine = self.session(frames)
+        read = head_outputs(m, coarse, fine, *self.tokens(texts))
+        t = {k: torch.from_numpy(v) for k, v in read.items()}
+        flown = t["pose"] if pose is None else torch.from_numpy(np.asarray(pose, np.float32))
+        vector, norm = m.estimate_vector(flown, t["confidence"])
+        s = torch.from_numpy(np.asarray(state, np.float32))
+        hidden, bias = m.encode(t["context"].to(torch.float32), vector, s, t["instruction"])
+        x = euler_sample(m.expert, hidden, bias, torch.from_numpy(noise), norm, m.cfg.euler_steps)
+        return m.normalizer.denormalize("actions", x).numpy(), read
+
+
+class TrackingPolicy:
+    """A tracking run as a :class:`uavtrack.Policy` in torch; with `truth`, privileged.
+
+    With ``truth=True`` the action expert flies on the engine's true P_t instead of the
+    head's estimate: what the actions would reach with perfect perception.
+    """
+
+    def __init__(self, run: str | Path, truth: bool = False) -> None:
+        from ..benchmark.policy import PolicyInputs
+
+        model, _ = load_tracking(run)
+        self.runner = TrackingRunner(model)
+        self.truth = truth
+        self.name = Path(run).name + (":truth" if truth else "")
+        self.source = f"torch:{run}"
+        self.inputs = PolicyInputs(images=True, noise=True, privileged=truth)
+
+    def run(self, batch: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Actions ``[B, 25, 4]`` and the pose the expert flew on ``[B, 4]``."""
+        pose = np.asarray(batch.target_pose, np.float32) if self.truth else None
+        actions, read = self.runner(
+            batch.images[:, -1], batch.state, list(batch.instructions), batch.noise, pose
+        )
+        return actions, read["pose"] if pose is None else pose
