@@ -130,7 +130,7 @@ def test_the_export_matches_torch_and_flies_in_the_harness(tmp_path):
     feeds["instruction_mask"] = torch.ones_like(feeds["instruction_ids"])
     want = session.run(None, {k: v.numpy() for k, v in feeds.items()})[0]
     got, read = runner(frames, state.numpy(), texts, noise.numpy())
-    assert set(read) == set(ARRAYS[:4])
+    assert set(read) == {*ARRAYS[:4], "classes"}
     np.testing.assert_allclose(got, want, atol=0.05)
     results = uavtrack.evaluate(
         str(path),

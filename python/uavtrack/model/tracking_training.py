@@ -74,7 +74,7 @@ def head_outputs(
     )
     from .grounding import estimate
 
-    _, pose = estimate(scores, poses)
+    classes, pose = estimate(scores, poses)
     c = torch.from_numpy(np.asarray(coarse)).to(head_map.dtype)
     context = F.avg_pool2d(torch.cat([head_map, c], dim=1), 2)
     return {
@@ -82,6 +82,7 @@ def head_outputs(
         "pose": pose.numpy(),
         "confidence": torch.softmax(scores, dim=1).amax(dim=1).numpy(),
         "instruction": model.head.text(tokens, mask).numpy(),
+        "classes": classes.numpy(),  # the winning cell (or ABSENT): for the measures only
     }
 
 
@@ -100,8 +101,8 @@ def tracking_rows(
         hi = lo + batch
         tokens, mask = instructions.of(rows.text_ids[lo:hi])
         out = head_outputs(model, rows.coarse[lo:hi], rows.fine[lo:hi], tokens, mask)
-        for k, v in out.items():
-            parts[k].append(v)
+        for k in parts:
+            parts[k].append(out[k])
     d = {k: np.concatenate(v) for k, v in parts.items()}
     d["labels"], d["truth"] = rows.labels, rows.poses
     d["state"] = cols["state"][rows.rows].astype(np.float32)
