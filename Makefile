@@ -6,6 +6,7 @@ PYTHON ?= python3
 MYPY_EXCLUDE := $(shell $(PYTHON) -c "import torch" 2>/dev/null || echo "--exclude 'python/uavtrack/model/(?!configuration|__init__)[a-z_]+[.]py$$'")
 
 .PHONY: help install test test-fast test-rust test-python bench lint fmt run servo-curve grounding tracking clean \
+	paper-model \
 	verify-lerobot \
 	reference-model reference-eval ablations ablation-eval
 
@@ -54,17 +55,25 @@ servo-curve: ## the servo's SR against pose noise beside hover and the bundled m
 run: ## the main job: expert and hover baselines on all towns
 	uavtrack run-expert --episodes-per-cell 20
 
-# The reference model's whole recipe (docs/MODEL.md) on the seen towns on CARLA's road networks
-# (the default roads); every step resumes where it stopped.
 BUNDLED := python/uavtrack/policies/uavtrack-vla.onnx
+# The bundled model (docs/TRACKING.md): the grounding head, then the tracking model with its
+# two on-line rounds; the chosen version (v3, by ATF on the validation episodes) exported
+# under the package's name. Every step resumes where it stopped.
+reference-model: grounding tracking ## needs [train]: the bundled tracking model's whole recipe, exported into the package (~2.5 h)
+	$(TRACK) --rounds runs/tracking-v1/round-3000.npz,runs/tracking-v2/round-3001.npz --init runs/tracking-v2 \
+	  --epochs 4 --out runs/tracking-v3 --name uavtrack-vla
+	cp runs/tracking-v3/model.onnx $(BUNDLED)
+
+# The paper's architecture (docs/MODEL.md), bundled until the tracking model: its recipe on the
+# seen towns on CARLA's road networks (the default roads); every step resumes.
 # The reference recipe on the procedural towns (configs/vla-procedural.toml): the model bundled
 # before CARLA's roads became the default, and the full model of the ablations.
 PROCEDURAL := docs/training/uavtrack-vla-procedural/uavtrack-vla-procedural.onnx
 
-reference-model: ## needs [train]: collect 150,000 frames, train configs/vla.toml, export into the package (~2 h)
+paper-model: ## needs [train]: collect 150,000 frames, train configs/vla.toml, export to runs/ (~2 h)
 	uavtrack collect --out data/train --frames 150000 --resume
 	uavtrack train configs/vla.toml --out runs/uavtrack-vla --resume
-	uavtrack export runs/uavtrack-vla --out $(BUNDLED)
+	uavtrack export runs/uavtrack-vla --out runs/uavtrack-vla/uavtrack-vla.onnx
 
 reference-eval: ## the bundled model, the procedural-trained one and hover on the three suites; tables in docs/results/
 	for s in seen unseen zero-shot; do \
