@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from uavtrack.model.epochs import config_dict
 from uavtrack.model.export import write_contract
 from uavtrack.model.grounding_training import FeatureSession, GroundingRows, Instructions
 from uavtrack.model.tracking import TEXT_TOKENS, TrackingVLA
@@ -28,7 +29,6 @@ from uavtrack.model.tracking_training import (
     ARRAYS,
     TrackingTrainConfig,
     concat,
-    config_dict,
     load_head,
     load_round,
     tracking_rows,

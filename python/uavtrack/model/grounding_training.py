@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from ..benchmark.protocol import ACTION_DIM, CHUNK_LEN
 from ..data import open_dataset
+from .epochs import EpochCheckpoint
 from .features import frames_session, run_frames
 from .grounding import (
     ABSENT,
@@ -233,8 +234,6 @@ def train_head(
     Raises:
         ValueError: ``out`` holds a run of another configuration.
     """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     head = DenseGroundingHead(cfg.width)
     d = _concat(data)
@@ -244,21 +243,9 @@ def train_head(
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch
     )
-    start = 0
-    latest = out / "latest.pt"
-    if latest.is_file():
-        ck = torch.load(latest, weights_only=False)
-        if ck["config"] != json.loads(json.dumps(asdict(cfg))):
-            raise ValueError(
-                f"{out} holds a grounding run of another configuration ({ck['config']}); "
-                "use another folder or the same configuration"
-            )
-        head.load_state_dict(ck["head"])
-        opt.load_state_dict(ck["opt"])
-        sched.load_state_dict(ck["sched"])
-        start = int(ck["epoch"])
-    (out / "config.json").write_text(json.dumps(asdict(cfg), indent=1) + "\n")
-    log = (out / "train.log").open("a")
+    checkpoint = EpochCheckpoint(out, cfg, "grounding", {"head": head, "opt": opt, "sched": sched})
+    start = checkpoint.resume()
+    log = checkpoint.log()
     last = cfg.epochs if stop_after is None else min(cfg.epochs, start + stop_after)
     for epoch in range(start, last):
         head.train()
@@ -287,9 +274,7 @@ def train_head(
             bar.set_postfix(loss=f"{total / (s + 1):.3f}")
         line = f"epoch {epoch + 1} loss {total / steps_per_epoch:.4f} {time.time() - t0:.0f}s"
         print(line, file=log, flush=True)
-        state = {"head": head.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict()}
-        config = json.loads(json.dumps(asdict(cfg)))  # tuples as lists, as read back
-        torch.save(state | {"epoch": epoch + 1, "config": config}, latest)
+        checkpoint.save(epoch + 1)
     return head.eval()
 
 

@@ -10,10 +10,9 @@ Rounds flown by the model itself (``scripts/fly_tracking.py --record``) hold the
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,8 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from ..data import open_dataset
-from .grounding import ABSENT
+from .epochs import EpochCheckpoint
+from .grounding import ABSENT, estimate
 from .grounding_training import FeatureSession, GroundingRows, Instructions
 from .modeling import euler_sample, flow_pair, sample_time
 from .normalization import compute_stats
@@ -72,8 +72,6 @@ def head_outputs(
     scores, poses, head_map = model.head.maps(
         torch.from_numpy(np.asarray(coarse)), torch.from_numpy(np.asarray(fine)), tokens, mask
     )
-    from .grounding import estimate
-
     classes, pose = estimate(scores, poses)
     c = torch.from_numpy(np.asarray(coarse)).to(head_map.dtype)
     context = F.avg_pool2d(torch.cat([head_map, c], dim=1), 2)
@@ -160,11 +158,6 @@ def flow_loss(model: TrackingVLA, d: dict[str, torch.Tensor], g: torch.Generator
     return F.mse_loss(model.expert(x_t, t, model.expert.prepare(hidden), bias, norm), u)
 
 
-def config_dict(cfg: TrackingTrainConfig) -> dict[str, Any]:
-    """`cfg` as JSON reads it back (tuples as lists)."""
-    return json.loads(json.dumps(asdict(cfg)))
-
-
 def train_tracking(
     cfg: TrackingTrainConfig,
     out: str | Path,
@@ -184,8 +177,6 @@ def train_tracking(
     Raises:
         ValueError: ``out`` holds a run of another configuration.
     """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     model = TrackingVLA(cfg.model)
     if cfg.init:
@@ -203,21 +194,10 @@ def train_tracking(
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch
     )
-    start = 0
-    latest = out / "latest.pt"
-    if latest.is_file():
-        ck = torch.load(latest, weights_only=False)
-        if ck["config"] != config_dict(cfg):
-            raise ValueError(
-                f"{out} holds a tracking run of another configuration ({ck['config']}); "
-                "use another folder or the same configuration"
-            )
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["opt"])
-        sched.load_state_dict(ck["sched"])
-        start = int(ck["epoch"])
-    (out / "config.json").write_text(json.dumps(config_dict(cfg), indent=1) + "\n")
-    log = (out / "train.log").open("a")
+    parts = {"model": model, "opt": opt, "sched": sched}
+    checkpoint = EpochCheckpoint(out, cfg, "tracking", parts)
+    start = checkpoint.resume()
+    log = checkpoint.log()
     last = cfg.epochs if stop_after is None else min(cfg.epochs, start + stop_after)
     for epoch in range(start, last):
         model.train()
@@ -238,8 +218,7 @@ def train_tracking(
             bar.set_postfix(loss=f"{total / (s + 1):.4f}")
         line = f"epoch {epoch + 1} flow {total / steps_per_epoch:.4f} {time.time() - t0:.0f}s"
         print(line, file=log, flush=True)
-        state = {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict()}
-        torch.save(state | {"epoch": epoch + 1, "config": config_dict(cfg)}, latest)
+        checkpoint.save(epoch + 1)
     return model.eval()
 
 

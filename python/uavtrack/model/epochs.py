@@ -1,0 +1,70 @@
+"""One checkpoint per epoch in a run folder, and resuming from it (the heads' trainings).
+
+:class:`EpochCheckpoint` keeps ``latest.pt`` (the named parts' state dicts, the epoch done and
+the run's configuration), writes ``config.json`` and opens ``train.log``; a run folder that
+holds another configuration's run is refused rather than overwritten.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, TextIO
+
+import torch
+
+
+def config_dict(cfg: Any) -> dict[str, Any]:
+    """A dataclass configuration as JSON reads it back (tuples as lists)."""
+    out: dict[str, Any] = json.loads(json.dumps(asdict(cfg)))
+    return out
+
+
+class EpochCheckpoint:
+    """``out/latest.pt`` of a run of `cfg`, holding the state dicts of `parts`.
+
+    Args:
+        out: The run folder (made if missing).
+        cfg: The run's configuration (a dataclass).
+        kind: What the run trains, for the messages ("grounding", "tracking").
+        parts: Name to object with ``state_dict`` / ``load_state_dict`` (model, optimiser,
+            scheduler), saved and restored under those names.
+    """
+
+    def __init__(self, out: str | Path, cfg: Any, kind: str, parts: dict[str, Any]) -> None:
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.config = config_dict(cfg)
+        self.kind = kind
+        self.parts = parts
+        self.path = self.out / "latest.pt"
+
+    def resume(self) -> int:
+        """Loads the last epoch's parts, when there is one; returns the epochs already done.
+
+        Raises:
+            ValueError: the folder holds a run of another configuration.
+        """
+        start = 0
+        if self.path.is_file():
+            ck = torch.load(self.path, weights_only=False)
+            if ck["config"] != self.config:
+                raise ValueError(
+                    f"{self.out} holds a {self.kind} run of another configuration "
+                    f"({ck['config']}); use another folder or the same configuration"
+                )
+            for name, part in self.parts.items():
+                part.load_state_dict(ck[name])
+            start = int(ck["epoch"])
+        (self.out / "config.json").write_text(json.dumps(self.config, indent=1) + "\n")
+        return start
+
+    def log(self) -> TextIO:
+        """``train.log``, opened for appending."""
+        return (self.out / "train.log").open("a")
+
+    def save(self, epoch: int) -> None:
+        """Writes the parts after `epoch` epochs."""
+        state = {name: part.state_dict() for name, part in self.parts.items()}
+        torch.save(state | {"epoch": epoch, "config": self.config}, self.path)
