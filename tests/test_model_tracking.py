@@ -125,9 +125,7 @@ def test_the_export_matches_torch_and_flies_in_the_harness(tmp_path):
     texts = ["Track the red bicycle at a long distance"] * 2
     runner = TrackingRunner(model)
     frames = images[:, -1].numpy()
-    tok = runner.tokenizer
-    feeds["instruction_ids"] = torch.tensor([tok.encode(t).ids for t in texts])
-    feeds["instruction_mask"] = torch.ones_like(feeds["instruction_ids"])
+    feeds["instruction_ids"], feeds["instruction_mask"] = runner.tokens(texts)
     want = session.run(None, {k: v.numpy() for k, v in feeds.items()})[0]
     got, read = runner(frames, state.numpy(), texts, noise.numpy())
     assert set(read) == {*ARRAYS[:4], "classes"}

@@ -106,21 +106,36 @@ class TrackingVLA(nn.Module):
 
     def perceive(
         self, frames: Tensor, ids: Tensor, mask: Tensor
-    ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """The frozen part on uint8 frames ``[B, 224, 224, 3]`` and the instruction.
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """The frozen part on uint8 frames ``[B, 224, 224, 3]`` and the instruction's ids.
 
-        Returns:
-            The context map ``[B, head_width + 112, 7, 7]``, the head's estimate ``[B, 4]``
-            (physical units, NaN where "not in view"), its winning probability ``[B]`` and
-            the instruction's pooled vector ``[B, head_width]``.
+        The backbone and the text table, then :meth:`read`.
         """
         coarse, fine = self.backbone(frames)
-        tokens = self.text(ids, mask)
+        return self.read(coarse, fine, self.text(ids, mask), mask)
+
+    def read(
+        self, coarse: Tensor, fine: Tensor, tokens: Tensor, mask: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """What the expert reads of frames with backbone maps `coarse` and `fine`.
+
+        Args:
+            coarse: Stride-16 features ``[B, 112, 14, 14]``.
+            fine: Stride-8 features ``[B, 40, 28, 28]``.
+            tokens: The instruction's token vectors ``[B, L, 384]``.
+            mask: Their mask ``[B, L]``.
+
+        Returns:
+            The context map ``[B, head_width + 112, 7, 7]``, the winning class ``[B]`` (a cell
+            or ABSENT), the head's estimate ``[B, 4]`` (physical units, NaN where "not in
+            view"), its winning probability ``[B]`` and the instruction's pooled vector
+            ``[B, head_width]``.
+        """
         scores, poses, head_map = self.head.maps(coarse, fine, tokens, mask)
-        _, pose = estimate(scores, poses)
+        classes, pose = estimate(scores, poses)
         confidence = torch.softmax(scores, dim=1).amax(dim=1)
         context = F.avg_pool2d(torch.cat([head_map, coarse.to(head_map.dtype)], dim=1), POOL)
-        return context, pose, confidence, self.head.text(tokens, mask)
+        return context, classes, pose, confidence, self.head.text(tokens, mask)
 
     def estimate_vector(self, pose: Tensor, confidence: Tensor) -> tuple[Tensor, Tensor]:
         """The estimate's token inputs ``[B, 6]`` and the normalised pose ``[B, 4]``.
@@ -144,7 +159,7 @@ class TrackingVLA(nn.Module):
         """Fused context tokens ``[B, 52, D]`` and their (all-open) attention bias.
 
         Args:
-            context: The context map ``[B, C, 7, 7]`` (:meth:`perceive`).
+            context: The context map ``[B, C, 7, 7]`` (:meth:`read`).
             estimate_vector: :meth:`estimate_vector`'s first output.
             state: S_t ``[B, 4]``, physical.
             instruction: The instruction's pooled vector.
@@ -170,11 +185,22 @@ class TrackingVLA(nn.Module):
         noise: Tensor,
     ) -> tuple[Tensor, Tensor]:
         """The policy: actions ``[B, 25, 4]`` and P_t ``[B, 4]`` (NaN: "not in view")."""
-        frames = images[:, -1]
-        context, pose, confidence, instruction = self.perceive(
-            frames, instruction_ids, instruction_mask
+        context, _, pose, confidence, instruction = self.perceive(
+            images[:, -1], instruction_ids, instruction_mask
         )
+        return self.act(context, pose, confidence, instruction, state, noise), pose
+
+    def act(
+        self,
+        context: Tensor,
+        pose: Tensor,
+        confidence: Tensor,
+        instruction: Tensor,
+        state: Tensor,
+        noise: Tensor,
+    ) -> Tensor:
+        """Physical actions ``[B, 25, 4]`` from what :meth:`read` gave, S_t and the noise."""
         vector, norm = self.estimate_vector(pose, confidence)
         hidden, bias = self.encode(context, vector, state, instruction)
         actions = euler_sample(self.expert, hidden, bias, noise, norm, self.cfg.euler_steps)
-        return self.normalizer.denormalize("actions", actions), pose
+        return self.normalizer.denormalize("actions", actions)

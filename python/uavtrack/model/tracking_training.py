@@ -2,10 +2,10 @@
 
 The backbone and the grounding head are frozen, so what the expert reads of a frame (the
 context map, the head's estimate and its confidence, the instruction's pooled vector) is
-computed once per row from the cached grounding features (:class:`TrackingRows`); the
+computed once per row from the cached grounding features (:func:`tracking_rows`); the
 expert and the fusion then train on those in seeded epochs, a checkpoint after each, and a
 killed run resumes at its last epoch to the same weights. The label is the expert's plan.
-Rounds flown by the model itself (``scripts/fly_tracking.py --record``) hold the same arrays.
+Rounds flown by the model itself (``scripts/fly_tracking.py``) hold the same arrays.
 """
 
 from __future__ import annotations
@@ -23,11 +23,10 @@ from tqdm import tqdm
 
 from ..data import open_dataset
 from .epochs import EpochCheckpoint
-from .grounding import ABSENT, estimate
+from .grounding import ABSENT
 from .grounding_training import FeatureSession, GroundingRows, Instructions
-from .modeling import euler_sample, flow_pair, sample_time
+from .modeling import flow_pair, sample_time
 from .normalization import compute_stats
-from .text import tokenizer_json
 from .tracking import TEXT_TOKENS, TrackingConfig, TrackingVLA
 
 ARRAYS = ("context", "pose", "confidence", "instruction", "labels", "truth", "state", "plan")
@@ -68,18 +67,15 @@ def head_outputs(
     tokens: torch.Tensor,
     mask: torch.Tensor,
 ) -> dict[str, np.ndarray]:
-    """What the expert reads of frames whose backbone maps are `coarse` and `fine`."""
-    scores, poses, head_map = model.head.maps(
+    """:meth:`TrackingVLA.read` on numpy maps, as numpy (the context as float16)."""
+    context, classes, pose, confidence, instruction = model.read(
         torch.from_numpy(np.asarray(coarse)), torch.from_numpy(np.asarray(fine)), tokens, mask
     )
-    classes, pose = estimate(scores, poses)
-    c = torch.from_numpy(np.asarray(coarse)).to(head_map.dtype)
-    context = F.avg_pool2d(torch.cat([head_map, c], dim=1), 2)
     return {
         "context": context.numpy().astype(np.float16),
         "pose": pose.numpy(),
-        "confidence": torch.softmax(scores, dim=1).amax(dim=1).numpy(),
-        "instruction": model.head.text(tokens, mask).numpy(),
+        "confidence": confidence.numpy(),
+        "instruction": instruction.numpy(),
         "classes": classes.numpy(),  # the winning cell (or ABSENT): for the measures only
     }
 
@@ -239,68 +235,28 @@ class TrackingRunner:
     """
 
     def __init__(self, model: TrackingVLA) -> None:
-        from tokenizers import Tokenizer
+        from .training import Tokens
 
         self.model = model.eval()
         self.session = FeatureSession(backbone=model.backbone)
-        self.tokenizer = Tokenizer.from_str(tokenizer_json(TEXT_TOKENS))
-
-    def tokens(self, texts: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
-        """The model's token vectors ``[B, L, 384]`` of `texts` and their mask."""
-        rows = [self.tokenizer.encode(t).ids for t in texts]
-        ids = torch.zeros(len(rows), max(map(len, rows)), dtype=torch.int64)
-        mask = torch.zeros_like(ids)
-        for k, r in enumerate(rows):
-            ids[k, : len(r)] = torch.tensor(r)
-            mask[k, : len(r)] = 1
-        return self.model.text(ids, mask), mask
+        self.tokens = Tokens(TEXT_TOKENS)
 
     @torch.inference_mode()
     def __call__(
-        self,
-        frames: np.ndarray,
-        state: np.ndarray,
-        texts: Sequence[str],
-        noise: np.ndarray,
-        pose: np.ndarray | None = None,
+        self, frames: np.ndarray, state: np.ndarray, texts: Sequence[str], noise: np.ndarray
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Actions ``[B, 25, 4]`` for the current frames, and the head's outputs on them.
-
-        `pose` replaces the head's estimate (the true P_t: the action expert's ceiling).
-        """
+        """Actions ``[B, 25, 4]`` for the current frames, and the head's outputs on them."""
         m = self.model
         coarse, fine = self.session(frames)
-        read = head_outputs(m, coarse, fine, *self.tokens(texts))
+        ids, mask = self.tokens(list(texts))
+        read = head_outputs(m, coarse, fine, m.text(ids, mask), mask)
         t = {k: torch.from_numpy(v) for k, v in read.items()}
-        flown = t["pose"] if pose is None else torch.from_numpy(np.asarray(pose, np.float32))
-        vector, norm = m.estimate_vector(flown, t["confidence"])
-        s = torch.from_numpy(np.asarray(state, np.float32))
-        hidden, bias = m.encode(t["context"].to(torch.float32), vector, s, t["instruction"])
-        x = euler_sample(m.expert, hidden, bias, torch.from_numpy(noise), norm, m.cfg.euler_steps)
-        return m.normalizer.denormalize("actions", x).numpy(), read
-
-
-class TrackingPolicy:
-    """A tracking run as a :class:`uavtrack.Policy` in torch; with `truth`, privileged.
-
-    With ``truth=True`` the action expert flies on the engine's true P_t instead of the
-    head's estimate: what the actions would reach with perfect perception.
-    """
-
-    def __init__(self, run: str | Path, truth: bool = False) -> None:
-        from ..benchmark.policy import PolicyInputs
-
-        model, _ = load_tracking(run)
-        self.runner = TrackingRunner(model)
-        self.truth = truth
-        self.name = Path(run).name + (":truth" if truth else "")
-        self.source = f"torch:{run}"
-        self.inputs = PolicyInputs(images=True, noise=True, privileged=truth)
-
-    def run(self, batch: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Actions ``[B, 25, 4]`` and the pose the expert flew on ``[B, 4]``."""
-        pose = np.asarray(batch.target_pose, np.float32) if self.truth else None
-        actions, read = self.runner(
-            batch.images[:, -1], batch.state, list(batch.instructions), batch.noise, pose
+        actions = m.act(
+            t["context"].to(torch.float32),
+            t["pose"],
+            t["confidence"],
+            t["instruction"],
+            torch.from_numpy(np.asarray(state, np.float32)),
+            torch.from_numpy(noise),
         )
-        return actions, read["pose"] if pose is None else pose
+        return actions.numpy(), read
