@@ -8,7 +8,8 @@ from `--seed`, autoreset; never the validation seed 1000 nor the suites' 0); wit
 probability `--beta` per world and step the expert's chunk is flown instead. Every state is
 recorded with what the model read of it and the expert's plan from it as the label: the
 arrays ``scripts/tracking.py --rounds`` trains on. Writes beside the round (``.json``) the
-head's figures along these flights, by the target's size and range (``--beta 0``: the
+head's figures along these flights, by the target's size and range, and how its answer holds
+over time (jumps away from the target, wrong spells; ``--beta 0``: the
 model's own flights alone; ``--unseen``: on the unseen towns, the figures only).
 """
 
@@ -25,7 +26,7 @@ from tqdm import tqdm
 import uavtrack
 from uavtrack.benchmark.specs import SEEN_TOWNS, UNSEEN_TOWNS
 from uavtrack.model.grounding import box_cells, box_sizes
-from uavtrack.model.grounding_training import frame_metrics
+from uavtrack.model.grounding_training import frame_metrics, spell_metrics
 from uavtrack.model.tracking_training import ARRAYS, TrackingRunner, load_tracking
 
 
@@ -52,7 +53,8 @@ def main() -> None:
     env = uavtrack.VecEnv(num_envs=a.envs, towns=towns, images=True)
     obs, info = env.reset(seed=a.seed)
     rng = np.random.default_rng([a.seed, 7])
-    record: dict[str, list[np.ndarray]] = {k: [] for k in (*ARRAYS, "classes", "sizes")}
+    record: dict[str, list[np.ndarray]] = {k: [] for k in (*ARRAYS, "classes", "sizes", "episode")}
+    episode = np.zeros(a.envs, dtype=np.int64)  # each world's episode count, for the spells
     tracked = 0
     for _ in tqdm(range(a.steps), unit="step"):
         plan = env.expert_actions("expert", plan=True)
@@ -68,9 +70,11 @@ def main() -> None:
         record["truth"].append(np.asarray(obs["target_pose"], np.float32))
         record["state"].append(np.asarray(obs["state"], np.float32))
         record["plan"].append(plan)
+        record["episode"].append(episode.copy())
         # The expert's share flies its plan (calling the expert twice would move it on).
         flown = np.where((rng.random(a.envs) < a.beta)[:, None, None], plan, actions)
-        obs, reward, _, _, info = env.step(flown.astype(np.float32))
+        obs, reward, terminated, truncated, info = env.step(flown.astype(np.float32))
+        episode += terminated | truncated
         tracked += int(reward.sum())
     d = {k: np.concatenate(v) for k, v in record.items()}
     rows = a.steps * a.envs
@@ -82,6 +86,10 @@ def main() -> None:
     print(f"tracked {tracked / rows:.1%} of the {rows} steps")
     # The head along these flights, by the target's size and range (as fly_grounding.py).
     m = frame_metrics(d["labels"], d["classes"], d["truth"], d["pose"], d["sizes"])
+    grid = (a.steps, a.envs)
+    m["spells"] = spell_metrics(
+        d["labels"].reshape(grid), d["classes"].reshape(grid), d["episode"].reshape(grid)
+    )
     m["beta"], m["seed"], m["rows"], m["tracked_share"] = a.beta, a.seed, rows, tracked / rows
     out.with_suffix(".json").write_text(json.dumps(m, indent=1) + "\n")
     print(json.dumps(m["all"]))

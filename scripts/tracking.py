@@ -2,7 +2,7 @@
 
     python scripts/tracking.py --head runs/grounding-v4 --train data/ground-a,data/ground-far
         [--rounds runs/tracking-v1/round-3000.npz --init runs/tracking-v1]
-        --out runs/tracking-v1 [--epochs 10]
+        --out runs/tracking-v1 [--epochs 10] [--model read_grounding=false]
 
 The head's outputs on every grounding row of each collection (the cached features of
 ``scripts/grounding.py``) are kept in ``DATASET/tracking-rows-HEAD.npz``; the epochs
@@ -15,6 +15,7 @@ is then exported to ``OUT/model.onnx`` and checked against torch; fly it with
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -24,7 +25,7 @@ import torch
 from uavtrack.model.epochs import config_dict
 from uavtrack.model.export import write_contract
 from uavtrack.model.grounding_training import FeatureSession, GroundingRows, Instructions
-from uavtrack.model.tracking import TEXT_TOKENS, TrackingVLA
+from uavtrack.model.tracking import TEXT_TOKENS, TrackingConfig, TrackingVLA
 from uavtrack.model.tracking_training import (
     ARRAYS,
     TrackingTrainConfig,
@@ -50,6 +51,31 @@ def rows_of(path: str, head: str, model: TrackingVLA, instructions: Instructions
     return d
 
 
+def model_config(settings: list[str]) -> TrackingConfig:
+    """The architecture with ``--model key=value`` settings (the ablations) applied.
+
+    Raises:
+        ValueError: A setting names no field or gives a value of the wrong kind.
+    """
+    fields = {f.name: f for f in dataclasses.fields(TrackingConfig)}
+    changes: dict[str, object] = {}
+    for item in settings:
+        key, sep, value = item.partition("=")
+        if not sep or key not in fields:
+            raise ValueError(f"--model {item!r}: expected KEY=VALUE, KEY one of {sorted(fields)}")
+        kind = type(getattr(TrackingConfig(), key))
+        if kind is bool:
+            if value.lower() not in ("true", "false"):
+                raise ValueError(f"--model {key}={value!r}: expected true or false")
+            changes[key] = value.lower() == "true"
+        else:
+            try:
+                changes[key] = kind(value)
+            except ValueError:
+                raise ValueError(f"--model {key}={value!r}: expected a {kind.__name__}") from None
+    return dataclasses.replace(TrackingConfig(), **changes)  # type: ignore[arg-type]
+
+
 def main() -> None:
     """Trains (resuming), then exports and checks ``OUT/model.onnx``."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -61,14 +87,31 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--name", help="the export's name (default: the folder's)")
+    ap.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an architecture setting (TrackingConfig), e.g. read_grounding=false; repeatable",
+    )
     a = ap.parse_args()
+    try:
+        arch = model_config(a.model)
+    except ValueError as e:
+        ap.error(str(e))  # exit 2: bad input
     torch.set_num_threads(2)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     train = tuple(p for p in a.train.split(",") if p)
     rounds = tuple(p for p in a.rounds.split(",") if p)
     cfg = TrackingTrainConfig(
-        head=a.head, train=train, rounds=rounds, init=a.init, epochs=a.epochs, seed=a.seed
+        head=a.head,
+        train=train,
+        rounds=rounds,
+        init=a.init,
+        model=arch,
+        epochs=a.epochs,
+        seed=a.seed,
     )
     probe = TrackingVLA(cfg.model)
     load_head(probe, a.head)

@@ -33,6 +33,7 @@ from uavtrack.model.grounding_training import (  # noqa: E402
     frame_metrics,
     other_type_instructions,
     predict,
+    spell_metrics,
     train_head,
 )
 from uavtrack.model.vision import EfficientNetLite0, load_pretrained  # noqa: E402
@@ -45,6 +46,22 @@ def test_a_box_is_the_cell_of_its_centre_and_no_box_is_not_in_view():
     )
     assert box_cells(boxes).tolist() == [0, 4 * GRID + 7, 13 * GRID + 13, ABSENT, ABSENT]
     assert box_sizes(boxes).tolist() == [10, 24, 14, 0, 4]
+
+
+def test_spells_are_runs_of_wrong_frames_that_a_new_episode_or_a_right_frame_ends():
+    # One world, 9 steps: the target in cell 30 (0 = the corner); a new episode at step 5.
+    labels = np.array([30, 30, 30, 30, 30, 30, 30, ABSENT, 30])[:, None]
+    classes = np.array([30, 0, 0, 31, 0, 0, 0, 0, ABSENT])[:, None]
+    episodes = np.array([0, 0, 0, 0, 0, 1, 1, 1, 1])[:, None]
+    m = spell_metrics(labels, classes, episodes)
+    # Wrong: steps 1-2, 4 | 5-6 (a new episode), 8 ("not in view" while in view); step 3 is a
+    # neighbour (right), step 7 has the target out of view (neither).
+    assert (m["spells"], m["wrong_frames"], m["spell_longest_steps"]) == (4, 6, 2)
+    # Right-then-in-view pairs: (0,1), (3,4); both jump.
+    assert (m["jumps"], m["jump_rate"]) == (2, 1.0)
+    assert m["wrong_in_long_spells"] == 0.0
+    with pytest.raises(ValueError, match="steps, worlds"):
+        spell_metrics(labels[:, 0], classes[:, 0], episodes[:, 0])
 
 
 def test_the_backbone_gives_lite0s_stride16_and_stride8_maps():

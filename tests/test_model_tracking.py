@@ -1,5 +1,6 @@
 """The tracking model: its estimate, the training-time mix, resuming, the export, the runner."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -76,6 +77,25 @@ def test_a_missing_pose_is_flagged_and_zeroed():
     assert vector[:, 4].tolist() == [0.0, 1.0]
     assert vector[:, 5].tolist() == pytest.approx([0.9, 0.4])
     assert norm[1].tolist() == [0.0] * 4 and norm[0].tolist() == pose[0].tolist()
+
+
+def test_without_the_grounding_the_actions_do_not_read_the_heads_map_nor_its_estimate():
+    d = {k: torch.from_numpy(v) for k, v in _arrays(3).items()}
+    other = d["context"].clone().float()
+    other[:, :32] = 5.0  # the head's channels; the last 112 are the backbone's
+    pose, confidence = torch.tensor([[9.0, -4.0, 2.0, 0.3]] * 3), torch.full((3,), 0.2)
+    noise = torch.randn(3, 25, 4, generator=torch.Generator().manual_seed(0))
+    for read, differs in ((True, True), (False, False)):
+        model = _model(replace(SMALL, read_grounding=read))
+        with torch.no_grad():
+            base = model.act(d["context"].float(), d["pose"], d["confidence"], *_rest(d, noise))
+            moved = model.act(other, pose, confidence, *_rest(d, noise))
+        assert (not torch.allclose(base, moved)) is differs
+    assert model.estimate_in is None
+
+
+def _rest(d: dict[str, torch.Tensor], noise: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    return d["instruction"], d["state"], noise
 
 
 def test_the_training_estimate_mixes_the_head_the_truth_and_not_in_view():

@@ -363,6 +363,56 @@ def frame_metrics(
     return out
 
 
+def spell_metrics(labels: np.ndarray, classes: np.ndarray, episodes: np.ndarray) -> dict[str, Any]:
+    """How the head's answer holds over time along flights (issue 26, item 6).
+
+    The arrays are ``[steps, worlds]``: the target's cell (ABSENT when not in view), the
+    winning class and the episode each world is in at that step. A frame is *wrong* when the
+    target is in view and the winning cell is not within one cell of it (a "not in view"
+    answer included). A *jump* is a step from a right frame to a wrong one in the same
+    episode; a *wrong spell* a run of consecutive wrong frames, which a frame without the
+    target in view, a right frame or a new episode ends.
+
+    Returns:
+        ``jump_rate`` (jumps per pair of consecutive in-view frames whose first is right),
+        ``spells``, the median, 90th percentile and longest spell in steps, and
+        ``wrong_in_long_spells`` (the share of wrong frames in spells of 5 steps or more).
+    """
+    if not (labels.shape == classes.shape == episodes.shape and labels.ndim == 2):
+        raise ValueError(
+            f"labels, classes and episodes must be [steps, worlds] alike; got "
+            f"{labels.shape}, {classes.shape}, {episodes.shape}"
+        )
+    seen = labels < ABSENT
+    wrong = seen & ~neighbours(classes, labels)
+    same = episodes[1:] == episodes[:-1]
+    pairs = same & seen[1:] & seen[:-1] & ~wrong[:-1]
+    jumps = pairs & wrong[1:]
+    lengths: list[int] = []
+    for w in range(labels.shape[1]):
+        run = 0
+        for t in range(labels.shape[0]):
+            if run and not (wrong[t, w] and same[t - 1, w]):
+                lengths.append(run)
+                run = 0
+            run = run + 1 if wrong[t, w] else 0
+        if run:
+            lengths.append(run)
+    spells = np.asarray(lengths, dtype=np.int64)
+    if not spells.size:
+        return {"jump_rate": 0.0, "jumps": 0, "spells": 0, "wrong_frames": 0}
+    return {
+        "jump_rate": float(jumps.sum() / max(int(pairs.sum()), 1)),
+        "jumps": int(jumps.sum()),
+        "spells": int(spells.size),
+        "wrong_frames": int(spells.sum()),
+        "spell_median_steps": float(np.median(spells)),
+        "spell_p90_steps": float(np.percentile(spells, 90)),
+        "spell_longest_steps": int(spells.max()),
+        "wrong_in_long_spells": float(spells[spells >= 5].sum() / spells.sum()),
+    }
+
+
 class GroundingPolicy:
     """A trained head as a perception-only :class:`uavtrack.Policy`, for the servo.
 

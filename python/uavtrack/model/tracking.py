@@ -59,6 +59,10 @@ class TrackingConfig:
     truth_share: float = 0.5  # share of in-view samples flown on the true P_t with noise
     pose_noise_m: float = 1.5  # that noise: sigma drawn in [0, this] per sample
     absent_share: float = 0.1  # share of samples told "not in view"
+    # The ablation of the grounding (the paper's "without the auxiliary head"): off, the
+    # expert reads the backbone's map, S_t and the instruction only, not the head's map nor
+    # its estimate (which is still the policy's P_t output).
+    read_grounding: bool = True
 
 
 class TrackingVLA(nn.Module):
@@ -78,10 +82,11 @@ class TrackingVLA(nn.Module):
         self.text = build_text_encoder("static", TEXT_TOKENS, pretrained).requires_grad_(False)
         self.head = DenseGroundingHead(cfg.head_width).requires_grad_(False)
         self.normalizer = Normalizer()
-        self.context_in = nn.Linear(cfg.head_width + COARSE_CHANNELS, d)
+        read_width = cfg.head_width if cfg.read_grounding else 0
+        self.context_in = nn.Linear(read_width + COARSE_CHANNELS, d)
         self.context_position = nn.Parameter(torch.empty(1, CONTEXT_SIDE * CONTEXT_SIDE, d))
         nn.init.normal_(self.context_position, std=0.02)
-        self.estimate_in = nn.Linear(ESTIMATE_DIM, d)
+        self.estimate_in = nn.Linear(ESTIMATE_DIM, d) if cfg.read_grounding else None
         self.state_in = nn.Linear(STATE_DIM, d)
         self.no_state = nn.Parameter(torch.zeros(d))
         self.instruction_in = nn.Linear(cfg.head_width, d)
@@ -92,7 +97,7 @@ class TrackingVLA(nn.Module):
             action_hidden=d,
             heads=cfg.heads,
             action_layers=cfg.action_layers,
-            pose_to_expert=True,
+            pose_to_expert=cfg.read_grounding,
             euler_steps=cfg.euler_steps,
         )
         self.expert = ActionExpert(expert_cfg)
@@ -156,7 +161,7 @@ class TrackingVLA(nn.Module):
         instruction: Tensor,
         drop_state: Tensor | None = None,
     ) -> tuple[Tensor, Tensor]:
-        """Fused context tokens ``[B, 52, D]`` and their (all-open) attention bias.
+        """Fused context tokens ``[B, 52, D]`` (51 without the grounding) and their bias.
 
         Args:
             context: The context map ``[B, C, 7, 7]`` (:meth:`read`).
@@ -165,11 +170,15 @@ class TrackingVLA(nn.Module):
             instruction: The instruction's pooled vector.
             drop_state: ``[B]`` bool: samples whose S_t token is the learned blank.
         """
+        if not self.cfg.read_grounding:  # the backbone's channels only, no estimate token
+            context = context[:, -COARSE_CHANNELS:]
         v = self.context_in(context.flatten(2).transpose(1, 2)) + self.context_position
         s = self.state_in(self.normalizer.normalize("state", state))
         if drop_state is not None:
             s = torch.where(drop_state[:, None], self.no_state.expand_as(s), s)
-        extra = [self.estimate_in(estimate_vector), s, self.instruction_in(instruction)]
+        extra = [s, self.instruction_in(instruction)]
+        if self.estimate_in is not None:
+            extra.insert(0, self.estimate_in(estimate_vector))
         h = torch.cat([v, torch.stack(extra, dim=1)], dim=1)
         bias = key_bias(torch.ones(h.shape[:2], dtype=torch.int64, device=h.device), h.dtype)
         for block in self.fusion:
