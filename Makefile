@@ -5,7 +5,7 @@ PYTHON ?= python3
 # '.[train]'); without it, mypy checks the rest of the package (the config module included).
 MYPY_EXCLUDE := $(shell $(PYTHON) -c "import torch" 2>/dev/null || echo "--exclude 'python/uavtrack/model/(?!configuration|__init__)[a-z_]+[.]py$$'")
 
-.PHONY: help install test test-fast test-rust test-python bench lint fmt run servo-curve grounding tracking clean \
+.PHONY: help install test test-fast test-rust test-python bench lint fmt run servo-curve grounding tracking tracking-ablations clean \
 	paper-model \
 	verify-lerobot \
 	reference-model reference-eval ablations ablation-eval
@@ -134,6 +134,28 @@ tracking: ## needs [train] and `make grounding`: the tracking model, two on-line
 	$(TRACK) --rounds runs/tracking-v1/round-3000.npz,runs/tracking-v2/round-3001.npz --init runs/tracking-v2 \
 	  --epochs 4 --out runs/tracking-v3
 	$(TRACK_VAL) runs/tracking-v3/model.onnx --run tracking-v3-seen
+
+# The tracking model's ablations (docs/ABLATIONS.md), after `make tracking`: without the
+# grounding (the expert reads neither the head's map nor its estimate) and without language
+# (a head trained and flown on one fixed text), each through the recipe to v2 (10 epochs
+# offline, its own on-line round on seed 3000, 4 epochs), beside the full model's v2 on the
+# validation episodes and the seen suite. Every step resumes.
+GROUND_ROUNDS := runs/grounding-v2/round-1.npz,runs/grounding-v3/round-2.npz
+TRACK_SEEN := uavtrack evaluate --suite seen --batch 8 --out results/tracking-ablations --resume --no-progress
+
+tracking-ablations: ## needs [train] and `make tracking`: the tracking model without grounding, without language (docs/ABLATIONS.md, ~2 h)
+	$(PYTHON) scripts/grounding.py --no-language --train $(GROUND_TRAIN),$(GROUND_ROUNDS) --val $(GROUND_VAL) \
+	  --out runs/grounding-no-language --no-progress
+	for v in no-grounding:runs/grounding-v4:read_grounding=false no-language:runs/grounding-no-language:read_language=false; do \
+	  name=$${v%%:*}; rest=$${v#*:}; head=$${rest%%:*}; set=$${rest#*:}; run=runs/tracking-$$name; \
+	  $(PYTHON) scripts/tracking.py --head $$head --train $(GROUND_TRAIN) --model $$set --out $$run-v1 --epochs 10 \
+	  && (test -f $$run-v1/round-3000.npz || $(PYTHON) scripts/fly_tracking.py $$run-v1 --seed 3000 --steps 2500 --beta 0.3) \
+	  && $(PYTHON) scripts/tracking.py --head $$head --train $(GROUND_TRAIN) --model $$set --rounds $$run-v1/round-3000.npz \
+	    --init $$run-v1 --epochs 4 --out $$run-v2 \
+	  && $(TRACK_VAL) $$run-v1/model.onnx --run tracking-$$name-v1-seen \
+	  && $(TRACK_VAL) $$run-v2/model.onnx --run tracking-$$name-v2-seen \
+	  && $(TRACK_SEEN) $$run-v2/model.onnx --run tracking-$$name-v2 || exit $$?; done
+	$(TRACK_SEEN) runs/tracking-v2/model.onnx --run tracking-v2
 
 # The paper's ablations (docs/ABLATIONS.md): each variant with the reference recipe on the
 # procedural towns (configs/vla-procedural.toml), 2-4 h each, evaluated there beside that model.

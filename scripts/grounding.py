@@ -2,7 +2,7 @@ r"""Train the dense grounding head and measure it per frame (docs/GROUNDING.md).
 
     python scripts/grounding.py --train data/ground-a,data/ground-far \\
         --val data/ground-val-seen,data/ground-val-seen-far,data/ground-val-unseen \\
-        --out runs/grounding [--epochs 8] [--width 128] [--every 2]
+        --out runs/grounding [--epochs 8] [--width 128] [--every 2] [--no-language]
 
 Every step resumes: the collections' backbone features are kept beside them, the head
 checkpoints after each epoch. Writes ``metrics.json`` and ``metrics.md`` in ``--out``: per
@@ -66,13 +66,22 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=128)
     ap.add_argument("--every", type=int, default=2)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument(
+        "--no-language",
+        action="store_true",
+        help="the ablation: every instruction replaced by one text (NO_LANGUAGE)",
+    )
     a = ap.parse_args()
     torch.set_num_threads(2)
     progress = not a.no_progress
     cfg = GroundingConfig(
-        train=tuple(a.train.split(",")), every=a.every, width=a.width, epochs=a.epochs
+        train=tuple(a.train.split(",")),
+        every=a.every,
+        width=a.width,
+        epochs=a.epochs,
+        language=not a.no_language,
     )
-    instructions = Instructions()
+    instructions = Instructions(language=cfg.language)
     session = FeatureSession()
     train = [
         GroundingRound(p, instructions)
@@ -88,6 +97,9 @@ def main() -> None:
     for rows in val:
         classes, poses = predict(head, instructions, rows)
         m = frame_metrics(rows.labels, classes, rows.poses, poses, rows.sizes, mean_pose)
+        metrics[rows.path.name] = m
+        if not cfg.language:
+            continue
         # The language check: the same frames, each with an instruction naming the other type.
         own = rows.text_ids
         rows.text_ids = instructions.ids(other_type_instructions(list(rows.texts)))
@@ -96,7 +108,6 @@ def main() -> None:
         m["other type's instruction"] = frame_metrics(
             rows.labels, other, rows.poses, other_poses, rows.sizes
         )["all"] | {"top_cell_moved": float((other != classes).mean())}
-        metrics[rows.path.name] = m
     out = Path(a.out)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
     (out / "metrics.md").write_text(_markdown(metrics))

@@ -115,7 +115,7 @@ def main() -> None:
     )
     probe = TrackingVLA(cfg.model)
     load_head(probe, a.head)
-    instructions = Instructions()
+    instructions = Instructions(language=arch.read_language)
     parts = [rows_of(p, a.head, probe, instructions) for p in train]
     parts += [load_round(r) for r in rounds]
     data = concat(parts)

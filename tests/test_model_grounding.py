@@ -17,6 +17,7 @@ from uavtrack.model.grounding import (  # noqa: E402
     ABSENT,
     CELLS,
     GRID,
+    NO_LANGUAGE,
     DenseGroundingHead,
     GroundingBackbone,
     box_cells,
@@ -89,6 +90,12 @@ def test_the_instruction_changes_the_scores_and_the_estimate_reads_the_winning_c
         scores, poses = head(coarse, fine, tokens[rows], mask[rows])
     assert scores.shape == (2, CELLS + 1) and poses.shape == (2, 4, CELLS)
     assert not torch.allclose(scores[0], scores[1]), "the instruction does not condition"
+    # Without language every text is the one NO_LANGUAGE.
+    blind = Instructions(language=False)
+    assert blind.ids(
+        ["Track the red car at a close distance.", "Track the pedestrian."]
+    ).tolist() == [0, 0]
+    assert list(blind.index) == [NO_LANGUAGE]
     scores = torch.full((3, CELLS + 1), -9.0)
     scores[0, 17], scores[1, ABSENT], scores[2, 195] = 1.0, 1.0, 1.0
     poses = torch.arange(3 * 4 * CELLS, dtype=torch.float32).reshape(3, 4, CELLS)

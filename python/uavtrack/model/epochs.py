@@ -2,11 +2,13 @@
 
 :class:`EpochCheckpoint` keeps ``latest.pt`` (the named parts' state dicts, the epoch done and
 the run's configuration), writes ``config.json`` and opens ``train.log``; a run folder that
-holds another configuration's run is refused rather than overwritten.
+holds another configuration's run is refused rather than overwritten. A run saved before a
+setting existed matches where the setting has its default (what the run did then).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import asdict
 from pathlib import Path
@@ -19,6 +21,39 @@ def config_dict(cfg: Any) -> dict[str, Any]:
     """A dataclass configuration as JSON reads it back (tuples as lists)."""
     out: dict[str, Any] = json.loads(json.dumps(asdict(cfg)))
     return out
+
+
+def defaults(cfg: Any) -> dict[str, Any]:
+    """The fields of a dataclass `cfg` that have defaults, as :func:`config_dict` writes them.
+
+    Nested dataclasses give their own defaults' dicts.
+    """
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            out[f.name] = defaults(value)
+        elif f.default is not dataclasses.MISSING:
+            out[f.name] = json.loads(json.dumps(f.default))
+        elif f.default_factory is not dataclasses.MISSING:
+            out[f.name] = json.loads(json.dumps(f.default_factory()))
+    return out
+
+
+def same_run(saved: dict[str, Any], current: dict[str, Any], fallback: dict[str, Any]) -> bool:
+    """Whether a saved configuration is `current`'s, a key it lacks taken from `fallback`."""
+    if set(saved) - set(current):
+        return False
+    for key, value in current.items():
+        if key not in saved:
+            if key not in fallback or fallback[key] != value:
+                return False
+        elif isinstance(value, dict) and isinstance(saved[key], dict):
+            if not same_run(saved[key], value, fallback.get(key, {})):
+                return False
+        elif saved[key] != value:
+            return False
+    return True
 
 
 class EpochCheckpoint:
@@ -36,6 +71,7 @@ class EpochCheckpoint:
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.config = config_dict(cfg)
+        self.defaults = defaults(cfg)
         self.kind = kind
         self.parts = parts
         self.path = self.out / "latest.pt"
@@ -49,7 +85,7 @@ class EpochCheckpoint:
         start = 0
         if self.path.is_file():
             ck = torch.load(self.path, weights_only=False)
-            if ck["config"] != self.config:
+            if not same_run(ck["config"], self.config, self.defaults):
                 raise ValueError(
                     f"{self.out} holds a {self.kind} run of another configuration "
                     f"({ck['config']}); use another folder or the same configuration"

@@ -25,6 +25,9 @@ GRID = 14
 CELL_PX = POLICY_FRAME // GRID
 CELLS = GRID * GRID
 ABSENT = CELLS  # the class "not in view"
+# The one instruction of the ablation without language: every prompt becomes this text, in
+# training and in flight, so that nothing of the prompt reaches the model.
+NO_LANGUAGE = "Track."
 COARSE, FINE = "stride16", "stride8"
 COARSE_CHANNELS, FINE_CHANNELS = STAGES[COARSE][1], STAGES[FINE][1]
 

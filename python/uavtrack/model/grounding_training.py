@@ -30,6 +30,7 @@ from .grounding import (
     COARSE_CHANNELS,
     FINE_CHANNELS,
     GRID,
+    NO_LANGUAGE,
     DenseGroundingHead,
     GroundingBackbone,
     box_cells,
@@ -59,14 +60,20 @@ class GroundingConfig:
     lr: float = 2e-3
     pose_weight: float = 0.2
     seed: int = 0
+    language: bool = True  # off: the ablation without language (every prompt NO_LANGUAGE)
 
 
 class Instructions:
-    """Every instruction's static MiniLM token vectors, padded: ``[I, L, 384]`` and masks."""
+    """Every instruction's static MiniLM token vectors, padded: ``[I, L, 384]`` and masks.
 
-    def __init__(self) -> None:
+    Args:
+        language: Off, every text is :data:`~.grounding.NO_LANGUAGE` (the ablation).
+    """
+
+    def __init__(self, language: bool = True) -> None:
         from tokenizers import Tokenizer
 
+        self.language = language
         self.tokenizer = Tokenizer.from_str(tokenizer_json(MAX_TOKENS))
         self.table = build_text_encoder("static", MAX_TOKENS, pretrained=True).eval()
         self.index: dict[str, int] = {}
@@ -76,7 +83,7 @@ class Instructions:
     def ids(self, texts: Sequence[str]) -> np.ndarray:
         """The row of each text in :meth:`tensors` (new texts are added)."""
         out = []
-        for t in texts:
+        for t in texts if self.language else [NO_LANGUAGE] * len(texts):
             if t not in self.index:
                 self.index[t] = len(self._ids)
                 self._ids.append(self.tokenizer.encode(t).ids)
@@ -432,7 +439,7 @@ class GroundingPolicy:
         self.head = DenseGroundingHead(int(ck["config"]["width"]))
         self.head.load_state_dict(ck["head"])
         self.head.eval()
-        self.instructions = Instructions()
+        self.instructions = Instructions(language=bool(ck["config"].get("language", True)))
         self.session = FeatureSession()
         stem = p.name if p.is_dir() else p.stem
         self.name = stem if stem.startswith("grounding") else f"grounding-{stem}"

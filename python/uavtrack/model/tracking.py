@@ -33,11 +33,18 @@ from torch import Tensor, nn
 
 from ..benchmark.protocol import STATE_DIM, TARGET_POSE_DIM
 from .configuration import ModelConfig
-from .grounding import COARSE_CHANNELS, GRID, DenseGroundingHead, GroundingBackbone, estimate
+from .grounding import (
+    COARSE_CHANNELS,
+    GRID,
+    NO_LANGUAGE,
+    DenseGroundingHead,
+    GroundingBackbone,
+    estimate,
+)
 from .layers import Block, key_bias
 from .modeling import ActionExpert, euler_sample
 from .normalization import Normalizer
-from .text import build_text_encoder
+from .text import build_text_encoder, tokenizer_json
 
 TEXT_TOKENS = ModelConfig.max_tokens  # the exported tokenizer's truncation
 POOL = 2  # the context map: 14 x 14 cells pooled 2 x 2
@@ -63,6 +70,9 @@ class TrackingConfig:
     # expert reads the backbone's map, S_t and the instruction only, not the head's map nor
     # its estimate (which is still the policy's P_t output).
     read_grounding: bool = True
+    # The ablation of language: off, every instruction is NO_LANGUAGE (its head trained so:
+    # scripts/grounding.py --no-language); the contract's instruction inputs go unread.
+    read_language: bool = True
 
 
 class TrackingVLA(nn.Module):
@@ -101,6 +111,23 @@ class TrackingVLA(nn.Module):
             euler_steps=cfg.euler_steps,
         )
         self.expert = ActionExpert(expert_cfg)
+        if not cfg.read_language:
+            from tokenizers import Tokenizer
+
+            ids = Tokenizer.from_str(tokenizer_json(TEXT_TOKENS)).encode(NO_LANGUAGE).ids
+            self.register_buffer("no_language", torch.tensor([ids]), persistent=False)
+
+    def instruction(self, ids: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
+        """The instruction's token vectors ``[B, L, 384]`` and mask.
+
+        Without language, those of the one text :data:`~.grounding.NO_LANGUAGE`, whatever
+        the ids.
+        """
+        if self.cfg.read_language:
+            return self.text(ids, mask), mask
+        no_language: Tensor = self.no_language  # type: ignore[assignment]
+        const = no_language.expand(ids.shape[0], -1)
+        return self.text(const, torch.ones_like(const)), torch.ones_like(const)
 
     def train(self, mode: bool = True) -> TrackingVLA:
         """As ``nn.Module.train``; the frozen backbone, text table and head stay in eval."""
@@ -117,7 +144,7 @@ class TrackingVLA(nn.Module):
         The backbone and the text table, then :meth:`read`.
         """
         coarse, fine = self.backbone(frames)
-        return self.read(coarse, fine, self.text(ids, mask), mask)
+        return self.read(coarse, fine, *self.instruction(ids, mask))
 
     def read(
         self, coarse: Tensor, fine: Tensor, tokens: Tensor, mask: Tensor
@@ -194,6 +221,9 @@ class TrackingVLA(nn.Module):
         noise: Tensor,
     ) -> tuple[Tensor, Tensor]:
         """The policy: actions ``[B, 25, 4]`` and P_t ``[B, 4]`` (NaN: "not in view")."""
+        if not self.cfg.read_language:  # the contract's inputs stay in the graph, unread
+            ids_or_mask = instruction_ids[:, :1] + instruction_mask[:, :1]
+            state = state + 0.0 * ids_or_mask.to(state.dtype)
         context, _, pose, confidence, instruction = self.perceive(
             images[:, -1], instruction_ids, instruction_mask
         )

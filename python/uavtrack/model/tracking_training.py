@@ -56,6 +56,12 @@ def load_head(model: TrackingVLA, head_run: str | Path) -> None:
             f"{head_run}: a head of width {ck['config']['width']}; the model's is "
             f"{model.cfg.head_width}"
         )
+    language = bool(ck["config"].get("language", True))
+    if language != model.cfg.read_language:
+        raise ValueError(
+            f"{head_run}: a head trained {'with' if language else 'without'} language; the "
+            f"model has read_language={model.cfg.read_language}"
+        )
     model.head.load_state_dict(ck["head"])
 
 
@@ -249,7 +255,7 @@ class TrackingRunner:
         m = self.model
         coarse, fine = self.session(frames)
         ids, mask = self.tokens(list(texts))
-        read = head_outputs(m, coarse, fine, m.text(ids, mask), mask)
+        read = head_outputs(m, coarse, fine, *m.instruction(ids, mask))
         t = {k: torch.from_numpy(v) for k, v in read.items()}
         actions = m.act(
             t["context"].to(torch.float32),
