@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from uavtrack.model.epochs import training_device
 from uavtrack.model.grounding_training import (
     FeatureSession,
     GroundingConfig,
@@ -71,7 +72,14 @@ def main() -> None:
         action="store_true",
         help="the ablation: every instruction replaced by one text (NO_LANGUAGE)",
     )
+    ap.add_argument(
+        "--device", default="auto", help="auto (the GPU when there is one), cpu or cuda"
+    )
     a = ap.parse_args()
+    try:
+        device = training_device(a.device)
+    except ValueError as e:
+        ap.error(str(e))  # exit 2: bad input
     torch.set_num_threads(2)
     progress = not a.no_progress
     cfg = GroundingConfig(
@@ -90,7 +98,7 @@ def main() -> None:
         for p in cfg.train
     ]
     val = [GroundingRows(p, a.every, instructions, session, progress) for p in a.val.split(",")]
-    head = train_head(cfg, a.out, instructions, train, progress)
+    head = train_head(cfg, a.out, instructions, train, progress, device=device)
     seen = np.concatenate([r.labels for r in train]) < 196
     mean_pose = np.concatenate([r.poses for r in train])[seen].mean(0)
     metrics = {}

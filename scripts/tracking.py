@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from uavtrack.model.epochs import config_dict
+from uavtrack.model.epochs import config_dict, training_device
 from uavtrack.model.export import write_contract
 from uavtrack.model.grounding_training import FeatureSession, GroundingRows, Instructions
 from uavtrack.model.tracking import TEXT_TOKENS, TrackingConfig, TrackingVLA
@@ -94,7 +94,14 @@ def main() -> None:
         metavar="KEY=VALUE",
         help="an architecture setting (TrackingConfig), e.g. read_grounding=false; repeatable",
     )
+    ap.add_argument(
+        "--device", default="auto", help="auto (the GPU when there is one), cpu or cuda"
+    )
     a = ap.parse_args()
+    try:
+        device = training_device(a.device)
+    except ValueError as e:
+        ap.error(str(e))  # exit 2: bad input
     try:
         arch = model_config(a.model)
     except ValueError as e:
@@ -120,7 +127,7 @@ def main() -> None:
     parts += [load_round(r) for r in rounds]
     data = concat(parts)
     print(f"{len(data['labels'])} rows from {len(train)} collections and {len(rounds)} rounds")
-    model = train_tracking(cfg, out, data)
+    model = train_tracking(cfg, out, data, device=device)
     meta = {"uavtrack.tracking": json.dumps(config_dict(cfg))}
     result = write_contract(
         model,

@@ -1,9 +1,10 @@
-"""One checkpoint per epoch in a run folder, and resuming from it (the heads' trainings).
+"""Per-epoch checkpoints in a run folder, resuming, and the device (the heads' trainings).
 
 :class:`EpochCheckpoint` keeps ``latest.pt`` (the named parts' state dicts, the epoch done and
 the run's configuration), writes ``config.json`` and opens ``train.log``; a run folder that
 holds another configuration's run is refused rather than overwritten. A run saved before a
 setting existed matches where the setting has its default (what the run did then).
+:func:`training_device` puts a training on the GPU when there is one; nothing needs one.
 """
 
 from __future__ import annotations
@@ -21,6 +22,21 @@ def config_dict(cfg: Any) -> dict[str, Any]:
     """A dataclass configuration as JSON reads it back (tuples as lists)."""
     out: dict[str, Any] = json.loads(json.dumps(asdict(cfg)))
     return out
+
+
+def training_device(name: str = "auto") -> torch.device:
+    """Where a training runs: ``auto`` takes the GPU when there is one, else the CPU.
+
+    Raises:
+        ValueError: `name` is not ``auto``, ``cpu`` or ``cuda``, or ``cuda`` without a GPU.
+    """
+    if name not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"device {name!r}: expected auto, cpu or cuda")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda': torch sees no GPU here; use auto or cpu")
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    return torch.device(name)
 
 
 def defaults(cfg: Any) -> dict[str, Any]:
@@ -84,7 +100,7 @@ class EpochCheckpoint:
         """
         start = 0
         if self.path.is_file():
-            ck = torch.load(self.path, weights_only=False)
+            ck = torch.load(self.path, map_location="cpu", weights_only=False)
             if not same_run(ck["config"], self.config, self.defaults):
                 raise ValueError(
                     f"{self.out} holds a {self.kind} run of another configuration "

@@ -227,6 +227,7 @@ def train_head(
     data: Sequence[GroundingRows | GroundingRound],
     progress: bool = True,
     stop_after: int | None = None,
+    device: torch.device | None = None,
 ) -> DenseGroundingHead:
     """Trains a head on `data`, resuming ``out/latest.pt`` when it is there; returns it.
 
@@ -237,12 +238,14 @@ def train_head(
         data: The training rows.
         progress: Show a progress bar per epoch.
         stop_after: Stop after this many epochs of this call (a run cut short, resumable).
+        device: Where to train (default: the CPU); the head comes back on the CPU.
 
     Raises:
         ValueError: ``out`` holds a run of another configuration.
     """
     torch.manual_seed(cfg.seed)
-    head = DenseGroundingHead(cfg.width)
+    dev = device or torch.device("cpu")
+    head = DenseGroundingHead(cfg.width).to(dev)
     d = _concat(data)
     n = len(d["labels"])
     steps_per_epoch = n // cfg.batch
@@ -261,16 +264,18 @@ def train_head(
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}", disable=not progress)
         for s in bar:
             i = np.sort(order[s * cfg.batch : (s + 1) * cfg.batch])
+            tokens, mask = instructions.of(d["text_ids"][i])
             scores, poses = head(
-                torch.from_numpy(d["coarse"][i]),
-                torch.from_numpy(d["fine"][i]),
-                *instructions.of(d["text_ids"][i]),
+                torch.from_numpy(d["coarse"][i]).to(dev),
+                torch.from_numpy(d["fine"][i]).to(dev),
+                tokens.to(dev),
+                mask.to(dev),
             )
             loss = grounding_loss(
                 scores,
                 poses,
-                torch.from_numpy(d["labels"][i]),
-                torch.from_numpy(d["poses"][i]),
+                torch.from_numpy(d["labels"][i]).to(dev),
+                torch.from_numpy(d["poses"][i]).to(dev),
                 cfg.pose_weight,
             )
             opt.zero_grad()
@@ -282,7 +287,7 @@ def train_head(
         line = f"epoch {epoch + 1} loss {total / steps_per_epoch:.4f} {time.time() - t0:.0f}s"
         print(line, file=log, flush=True)
         checkpoint.save(epoch + 1)
-    return head.eval()
+    return head.cpu().eval()
 
 
 @torch.no_grad()
@@ -435,7 +440,7 @@ class GroundingPolicy:
 
         p = Path(path)
         file = p / "latest.pt" if p.is_dir() else p
-        ck = torch.load(file, weights_only=False)
+        ck = torch.load(file, map_location="cpu", weights_only=False)
         self.head = DenseGroundingHead(int(ck["config"]["width"]))
         self.head.load_state_dict(ck["head"])
         self.head.eval()

@@ -50,7 +50,7 @@ class TrackingTrainConfig:
 def load_head(model: TrackingVLA, head_run: str | Path) -> None:
     """Loads a grounding run's head (``latest.pt`` of ``scripts/grounding.py``) into `model`."""
     p = Path(head_run)
-    ck = torch.load(p / "latest.pt" if p.is_dir() else p, weights_only=False)
+    ck = torch.load(p / "latest.pt" if p.is_dir() else p, map_location="cpu", weights_only=False)
     if int(ck["config"]["width"]) != model.cfg.head_width:
         raise ValueError(
             f"{head_run}: a head of width {ck['config']['width']}; the model's is "
@@ -135,14 +135,15 @@ def flight_estimate(
     it misses.
     """
     cfg = model.cfg
-    b = d["pose"].shape[0]
+    b, dev = d["pose"].shape[0], d["pose"].device
     in_view = d["labels"] < ABSENT
-    use_truth = in_view & (torch.rand(b, generator=g) < cfg.truth_share)
+    # Drawn on the CPU's generator whatever the device, so the draws are the seed's.
+    use_truth = in_view & (torch.rand(b, generator=g) < cfg.truth_share).to(dev)
     sigma = torch.rand(b, 1, generator=g) * cfg.pose_noise_m
     noise = torch.randn(b, 4, generator=g) * sigma
     noise[:, 3] = 0.0  # the yaw of a box's centre is not what is uncertain
-    pose = torch.where(use_truth[:, None], d["truth"] + noise, d["pose"])
-    absent = torch.rand(b, generator=g) < cfg.absent_share
+    pose = torch.where(use_truth[:, None], d["truth"] + noise.to(dev), d["pose"])
+    absent = (torch.rand(b, generator=g) < cfg.absent_share).to(dev)
     return torch.where(absent[:, None], torch.full_like(pose, float("nan")), pose)
 
 
@@ -151,11 +152,12 @@ def flow_loss(model: TrackingVLA, d: dict[str, torch.Tensor], g: torch.Generator
     b = d["plan"].shape[0]
     pose = flight_estimate(model, d, g)
     vector, norm = model.estimate_vector(pose, d["confidence"])
-    drop = torch.rand(b, generator=g) < model.cfg.state_dropout
+    dev = d["plan"].device
+    drop = (torch.rand(b, generator=g) < model.cfg.state_dropout).to(dev)
     hidden, bias = model.encode(d["context"], vector, d["state"], d["instruction"], drop)
     target = model.normalizer.normalize("actions", d["plan"])
-    noise = torch.randn(target.shape, generator=g)
-    t = sample_time(b, g)
+    noise = torch.randn(target.shape, generator=g).to(dev)
+    t = sample_time(b, g).to(dev)
     x_t, u = flow_pair(target, noise, t)
     return F.mse_loss(model.expert(x_t, t, model.expert.prepare(hidden), bias, norm), u)
 
@@ -166,6 +168,7 @@ def train_tracking(
     data: dict[str, np.ndarray],
     progress: bool = True,
     stop_after: int | None = None,
+    device: torch.device | None = None,
 ) -> TrackingVLA:
     """Trains the expert and fusion on `data`, resuming ``out/latest.pt``; returns the model.
 
@@ -175,11 +178,13 @@ def train_tracking(
         data: The arrays of :data:`ARRAYS` (:func:`tracking_rows`, :func:`load_round`).
         progress: Show a progress bar per epoch.
         stop_after: Stop after this many epochs of this call (a run cut short, resumable).
+        device: Where to train (default: the CPU); the model comes back on the CPU.
 
     Raises:
         ValueError: ``out`` holds a run of another configuration.
     """
     torch.manual_seed(cfg.seed)
+    dev = device or torch.device("cpu")
     model = TrackingVLA(cfg.model)
     if cfg.init:
         start_from, _ = load_tracking(cfg.init)
@@ -189,6 +194,7 @@ def train_tracking(
         in_view = data["labels"] < ABSENT
         stats = {"state": data["state"], "actions": data["plan"]}
         model.normalizer.set_stats(compute_stats(stats | {"target_pose": data["truth"][in_view]}))
+    model.to(dev)
     trainable = [p for p in model.parameters() if p.requires_grad]
     n = len(data["labels"])
     steps_per_epoch = n // cfg.batch
@@ -209,7 +215,7 @@ def train_tracking(
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}", disable=not progress)
         for s in bar:
             i = np.sort(order[s * cfg.batch : (s + 1) * cfg.batch])
-            d = {k: torch.from_numpy(np.asarray(data[k][i])) for k in ARRAYS}
+            d = {k: torch.from_numpy(np.asarray(data[k][i])).to(dev) for k in ARRAYS}
             d["context"] = d["context"].to(torch.float32)
             loss = flow_loss(model, d, g)
             opt.zero_grad()
@@ -221,13 +227,13 @@ def train_tracking(
         line = f"epoch {epoch + 1} flow {total / steps_per_epoch:.4f} {time.time() - t0:.0f}s"
         print(line, file=log, flush=True)
         checkpoint.save(epoch + 1)
-    return model.eval()
+    return model.cpu().eval()
 
 
 def load_tracking(path: str | Path) -> tuple[TrackingVLA, dict[str, Any]]:
     """The model of a tracking run folder (or its ``latest.pt``) and the run's config."""
     p = Path(path)
-    ck = torch.load(p / "latest.pt" if p.is_dir() else p, weights_only=False)
+    ck = torch.load(p / "latest.pt" if p.is_dir() else p, map_location="cpu", weights_only=False)
     model = TrackingVLA(TrackingConfig(**ck["config"]["model"]), pretrained=False)
     model.load_state_dict(ck["model"])
     return model.eval(), ck["config"] | {"epoch": ck["epoch"]}
