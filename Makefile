@@ -118,22 +118,36 @@ grounding: ## needs [train]: the grounding head's data, training, two on-line ro
 
 # The tracking model (docs/TRACKING.md), after `make grounding`: the action expert trained on
 # the chosen head's outputs over the grounding collections (v1), then on-line rounds flown by
-# the model itself (seeds 3000, 3001; 30% of the steps by the expert) and labelled by the
-# expert's plan (v2, v3), each measured on the validation episodes of the seen towns (seed
-# 1000). Every step resumes.
+# the model itself and labelled by the expert's plan, each version trained 4 epochs from the
+# last on the collections and every round so far: seeds 3000, 3001 (30% of the steps by the
+# expert; v2, v3), v3's own flight (seed 3002, no expert steps; v4), then 3004 .. 3007 (v5 ..
+# v8). Each version is measured on the validation episodes of the seen towns (seed 1000).
+# Every step resumes.
 TRACK := $(PYTHON) scripts/tracking.py --head runs/grounding-v4 --train $(GROUND_TRAIN)
 TRACK_VAL := uavtrack evaluate --seed 1000 --episodes-per-cell 8 --batch 8 --out runs/val --resume --no-progress
+TRACK_FLY := $(PYTHON) scripts/fly_tracking.py
+TRACK_ROUNDS := runs/tracking-v1/round-3000.npz,runs/tracking-v2/round-3001.npz,runs/tracking-v3/flight-3002.npz
+TRACK_LAST := 8
 
-tracking: ## needs [train] and `make grounding`: the tracking model, two on-line rounds, validation (docs/TRACKING.md, ~1 h)
+tracking: ## needs [train] and `make grounding`: the tracking model, seven on-line rounds, validation (docs/TRACKING.md, ~3.5 h)
 	$(TRACK) --out runs/tracking-v1 --epochs 10
 	$(TRACK_VAL) runs/tracking-v1/model.onnx --run tracking-v1-seen
-	test -f runs/tracking-v1/round-3000.npz || $(PYTHON) scripts/fly_tracking.py runs/tracking-v1 --seed 3000 --steps 2500 --beta 0.3
+	test -f runs/tracking-v1/round-3000.npz || $(TRACK_FLY) runs/tracking-v1 --seed 3000 --steps 2500 --beta 0.3
 	$(TRACK) --rounds runs/tracking-v1/round-3000.npz --init runs/tracking-v1 --epochs 4 --out runs/tracking-v2
 	$(TRACK_VAL) runs/tracking-v2/model.onnx --run tracking-v2-seen
-	test -f runs/tracking-v2/round-3001.npz || $(PYTHON) scripts/fly_tracking.py runs/tracking-v2 --seed 3001 --steps 2500 --beta 0.3
+	test -f runs/tracking-v2/round-3001.npz || $(TRACK_FLY) runs/tracking-v2 --seed 3001 --steps 2500 --beta 0.3
 	$(TRACK) --rounds runs/tracking-v1/round-3000.npz,runs/tracking-v2/round-3001.npz --init runs/tracking-v2 \
 	  --epochs 4 --out runs/tracking-v3
 	$(TRACK_VAL) runs/tracking-v3/model.onnx --run tracking-v3-seen
+	test -f runs/tracking-v3/flight-3002.npz || $(TRACK_FLY) runs/tracking-v3 --seed 3002 --steps 1000 --beta 0 \
+	  --out runs/tracking-v3/flight-3002.npz
+	$(TRACK) --rounds $(TRACK_ROUNDS) --init runs/tracking-v3 --epochs 4 --out runs/tracking-v4
+	$(TRACK_VAL) runs/tracking-v4/model.onnx --run tracking-v4-seen
+	rounds=$(TRACK_ROUNDS); for n in $$(seq 5 $(TRACK_LAST)); do \
+	  last=runs/tracking-v$$((n - 1)); round=$$last/round-$$((2999 + n)).npz; rounds=$$rounds,$$round; \
+	  (test -f $$round || $(TRACK_FLY) $$last --seed $$((2999 + n)) --steps 2500 --beta 0.3) \
+	  && $(TRACK) --rounds $$rounds --init $$last --epochs 4 --out runs/tracking-v$$n \
+	  && $(TRACK_VAL) runs/tracking-v$$n/model.onnx --run tracking-v$$n-seen || exit $$?; done
 
 # The tracking model's ablations (docs/ABLATIONS.md), after `make tracking`: without the
 # grounding (the expert reads neither the head's map nor its estimate) and without language
