@@ -57,12 +57,15 @@ run: ## the main job: expert and hover baselines on all towns
 
 BUNDLED := python/uavtrack/policies/uavtrack-vla.onnx
 # The bundled model (docs/TRACKING.md): the grounding head, then the tracking model with its
-# two on-line rounds; the chosen version (v3, by ATF on the validation episodes) exported
+# seven on-line rounds; the chosen version (v7, by ATF on the validation episodes) exported
 # under the package's name. Every step resumes where it stopped.
-reference-model: grounding tracking ## needs [train]: the bundled tracking model's whole recipe, exported into the package (~2.5 h)
-	$(TRACK) --rounds runs/tracking-v1/round-3000.npz,runs/tracking-v2/round-3001.npz --init runs/tracking-v2 \
-	  --epochs 4 --out runs/tracking-v3 --name uavtrack-vla
-	cp runs/tracking-v3/model.onnx $(BUNDLED)
+TRACK_CHOSEN := 7
+reference-model: grounding tracking ## needs [train]: the bundled tracking model's whole recipe, exported into the package (~5 h)
+	rounds=$(TRACK_ROUNDS); for n in $$(seq 5 $(TRACK_CHOSEN)); do \
+	  rounds=$$rounds,runs/tracking-v$$((n - 1))/round-$$((2999 + n)).npz; done; \
+	$(TRACK) --rounds $$rounds --init runs/tracking-v$$(($(TRACK_CHOSEN) - 1)) --epochs 4 \
+	  --out runs/tracking-v$(TRACK_CHOSEN) --name uavtrack-vla
+	cp runs/tracking-v$(TRACK_CHOSEN)/model.onnx $(BUNDLED)
 
 # The paper's architecture (docs/MODEL.md), bundled until the tracking model: its recipe on the
 # seen towns on CARLA's road networks (the default roads); every step resumes.
