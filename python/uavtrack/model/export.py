@@ -29,6 +29,7 @@ from ..benchmark.contract import META_NAME, add_metadata
 from ..benchmark.protocol import ACTION_DIM, CHUNK_LEN, HISTORY_FRAMES, POLICY_FRAME, STATE_DIM
 from ..errors import UavTrackError
 from .configuration import Config
+from .layers import keep_unread_inputs
 from .modeling import UavTrackVLA
 from .text import tokenizer_json
 
@@ -58,7 +59,7 @@ class ContractModule(nn.Module):
         """``(actions,)`` or ``(actions, target_pose)``."""
         if self.model.text is None:
             # w/o language: the contract's inputs stay in the graph, read but unused
-            state = state + 0.0 * (instruction_ids[:, :1] + instruction_mask[:, :1]).to(state.dtype)
+            state = keep_unread_inputs(state, instruction_ids, instruction_mask)
         actions, pose = self.model(images, state, instruction_ids, instruction_mask, noise)
         return (actions,) if self.model.head is None else (actions, pose)
 

@@ -107,6 +107,15 @@ class Block(nn.Module):
         return x + self.drop(self.mlp(self.norm2(x)))
 
 
+def keep_unread_inputs(state: Tensor, ids: Tensor, mask: Tensor) -> Tensor:
+    """`state` unchanged, but reading the instruction's `ids` and `mask`.
+
+    A model without language does not use the contract's instruction inputs, and an ONNX
+    export drops the inputs nothing reads; this keeps them in the graph.
+    """
+    return state + 0.0 * (ids[:, :1] + mask[:, :1]).to(state.dtype)
+
+
 def sincos_time(t: Tensor, dim: int, min_period: float = 4e-3, max_period: float = 4.0) -> Tensor:
     """The sinusoidal (openpi's) embedding of flow times ``t`` ``[B]`` -> ``[B, dim]``.
 

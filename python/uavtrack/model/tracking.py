@@ -41,7 +41,7 @@ from .grounding import (
     GroundingBackbone,
     estimate,
 )
-from .layers import Block, key_bias
+from .layers import Block, keep_unread_inputs, key_bias
 from .modeling import ActionExpert, euler_sample
 from .normalization import Normalizer
 from .text import build_text_encoder, tokenizer_json
@@ -222,8 +222,7 @@ class TrackingVLA(nn.Module):
     ) -> tuple[Tensor, Tensor]:
         """The policy: actions ``[B, 25, 4]`` and P_t ``[B, 4]`` (NaN: "not in view")."""
         if not self.cfg.read_language:  # the contract's inputs stay in the graph, unread
-            ids_or_mask = instruction_ids[:, :1] + instruction_mask[:, :1]
-            state = state + 0.0 * ids_or_mask.to(state.dtype)
+            state = keep_unread_inputs(state, instruction_ids, instruction_mask)
         context, _, pose, confidence, instruction = self.perceive(
             images[:, -1], instruction_ids, instruction_mask
         )
